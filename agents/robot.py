@@ -1,0 +1,292 @@
+"""A robot: inbox in, outbox out, all state inside the object.
+
+`Robot.step(inbox) -> outbox` is everything a robot decides. It reads only its inbox: its own
+compass heading, its detections (id, range, bearing) and the broadcasts of the robots it
+senses; no world coordinates, no other robot's velocity. The in-process engine and the robot
+process (agents.node) run this same object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from agents import avoidance, formation
+from agents.formation import Seen
+from agents.geometry import L_D_M, NO_SIDE, phi_d_for_side, relative_error
+from agents.pid import IncrementalPid
+from agents.route import LEADER_SPEED_MPS, RouteFollower, straight_route
+from agents.tuner import OnlineTuner, TrackState, TunerConfig
+from world.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
+
+# A good fixed gain set, found offline (scripts/compare_tuning.py, docs/comparison.md).
+DEFAULT_FIXED_GAINS = (0.8, 0.02, 0.0, 1.5, 0.0, 0.5, 1.5, 0.0, 0.0)
+NAIVE_FIXED_GAINS = (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5, 0.0, 0.0)  # a plain P controller
+VEL_FILTER_ALPHA = 0.3  # EMA weight of a new slot-velocity sample
+FALLBACK_SPEED_FRACTION = 0.5  # of v_max, for a robot with a wing but nobody to follow
+APPROACH_DISTANCE_M = 2.0  # a robot with nobody ahead heads this far behind the leader, on its wing
+HEADING_GAIN = 2.0  # 1/s, turning towards a wanted heading when not tracking
+LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
+ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
+BEHAVIOURS = ("formation", "flocking")
+TUNINGS = ("bso", "fixed")
+
+
+def robot_rng(seed: int, robot_id: int) -> np.random.Generator:
+    """The robot's own random stream, a function of (seed, id) only."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ROBOT_SEED_KEY, robot_id)))
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    dt_s: float = DT_S
+    v_max_mps: float = V_MAX_MPS
+    w_max_rps: float = W_MAX_RPS
+    l_d_m: float = L_D_M
+    behaviour: str = "formation"
+    tuning: str = "bso"
+    fixed_gains: tuple[float, ...] = DEFAULT_FIXED_GAINS
+    tuner: TunerConfig = field(default_factory=TunerConfig)
+    route: tuple[tuple[float, float], ...] = field(default_factory=straight_route)
+    leader_speed_mps: float = LEADER_SPEED_MPS
+
+    def __post_init__(self) -> None:
+        if self.behaviour not in BEHAVIOURS:
+            raise ValueError(f"unknown behaviour {self.behaviour!r}; choose {BEHAVIOURS}")
+        if self.tuning not in TUNINGS:
+            raise ValueError(f"unknown tuning {self.tuning!r}; choose {TUNINGS}")
+        if len(self.fixed_gains) != 9:
+            raise ValueError("fixed_gains needs 9 values")
+        if not 0 < self.leader_speed_mps <= self.v_max_mps:
+            raise ValueError("leader speed must be in (0, v_max]")
+
+
+class SlotVelocityEstimator:
+    """Slot velocity in the follower frame from two successive relative positions and the
+    robot's own motion in between (odometry), plus the slot's turn rate; EMA-filtered."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.prev: tuple[float, float, float] | None = None  # slot (x, y, heading abs)
+        self.vel = (0.0, 0.0)
+        self.turn = 0.0
+
+    def update(self, e: tuple[float, float, float], slot_heading: float, v: float,
+               dtheta: float, dt_s: float) -> None:
+        """e: current slot error (x, y in the current frame); v, dtheta: own last move."""
+        if self.prev is not None:
+            c, s = math.cos(dtheta), math.sin(dtheta)
+            px = v * dt_s + c * e[0] - s * e[1]  # current slot in the previous frame
+            py = s * e[0] + c * e[1]
+            vx, vy = (px - self.prev[0]) / dt_s, (py - self.prev[1]) / dt_s
+            vx, vy = c * vx + s * vy, -s * vx + c * vy  # into the current frame
+            a = VEL_FILTER_ALPHA
+            self.vel = (a * vx + (1 - a) * self.vel[0], a * vy + (1 - a) * self.vel[1])
+            turn = wrap_scalar(slot_heading - self.prev[2]) / dt_s
+            self.turn = a * turn + (1 - a) * self.turn
+        self.prev = (e[0], e[1], slot_heading)
+
+
+class Robot:
+    """One robot's whole decision state. `step` maps an inbox dict to an outbox dict."""
+
+    def __init__(self, robot_id: int, cfg: RobotConfig, seed: int, leader: bool) -> None:
+        self.id = robot_id
+        self.cfg = cfg
+        self.leader = leader
+        self.rng = robot_rng(seed, robot_id)
+        self.seq = 0
+        self.side = NO_SIDE
+        self.leader_heading: float | None = None
+        self.hops = -1
+        self.lseq = -1  # freshest leader stamp heard (the leader's own seq), -1 none
+        self.lseq_tick = -1  # my tick when that stamp last grew
+        self.relay: Seen | None = None  # the neighbour my leader heading comes from
+        self.leader_offset: tuple[float, float] | None = None  # me -> leader, compass frame
+        self.last_known_lh: float | None = None
+        self.progress_m = 0.0
+        self.target: int | None = None
+        self.target_dist = math.inf
+        self.pid = IncrementalPid(cfg.v_max_mps, cfg.w_max_rps)
+        self.tuner = (OnlineTuner(cfg.tuner, self.rng, cfg.dt_s, cfg.v_max_mps, cfg.w_max_rps)
+                      if cfg.tuning == "bso" else None)
+        self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
+        self.vel_est = SlotVelocityEstimator()
+        self.route = RouteFollower(cfg.route, cfg.leader_speed_mps)
+        self.last_heading: float | None = None
+        self.last_error: tuple[float, float, float] | None = None
+
+    # -- the step ---------------------------------------------------------------------------
+    def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
+        """Decide this tick's command and broadcast from this tick's inbox."""
+        heading = float(inbox["heading"])
+        seen = self._seen(inbox)
+        if self.leader:
+            v, w = self._lead(heading)
+        else:
+            self._update_roles(seen, heading, int(inbox["tick"]))
+            v, w = self._follow(seen, heading)
+        near = [(s.range_m, s.bearing_rad) for s in seen]
+        v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps)
+        self.pid.applied(v, w)
+        if self.leader:
+            self.route.integrate(v, heading, self.cfg.dt_s)
+            self.progress_m = self.route.progress_m
+        self.last_heading = heading
+        self.seq += 1
+        return self._outbox(inbox["tick"], v, w, heading)
+
+    @staticmethod
+    def _seen(inbox: dict[str, Any]) -> list[Seen]:
+        bcs = {int(j): bc for j, bc in inbox["bc"]}
+        return [Seen(int(j), float(r), float(b), bcs.get(int(j))) for j, r, b in inbox["det"]]
+
+    def _lead(self, heading: float) -> tuple[float, float]:
+        self.leader_heading = heading
+        self.hops = 0
+        self.lseq = self.seq
+        self.leader_offset = (0.0, 0.0)
+        self.last_error = None
+        return self.route.command(heading, self.cfg.w_max_rps)
+
+    def _update_roles(self, seen: list[Seen], heading: float, tick: int) -> None:
+        """Cascade steps 2-3: side, and the leader heading relayed with its stamp."""
+        src = formation.relay_source(seen)
+        self.relay = src
+        if src is None or src.bc is None:
+            self._set_leader_info(None, -1, -1, tick)
+            self._dead_reckon_leader()
+        elif src.role == "leader":
+            lh = float(src.bc["heading"])
+            self._set_leader_info(lh, 1, int(src.bc["lseq"]), tick)
+            self.leader_offset = formation.offset(src, heading)
+            self.progress_m = float(src.bc["prog"])
+            if self.side == NO_SIDE:
+                self.side = formation.side_from_leader(src, heading, lh)
+        else:
+            self._set_leader_info(float(src.bc["lh"]), int(src.bc["hops"]) + 1,
+                                  int(src.bc["lseq"]), tick)
+            ox, oy = formation.offset(src, heading)
+            self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
+            self.progress_m = float(src.bc["prog"])
+        if self.side == NO_SIDE and self.leader_heading is not None:
+            ns = formation.nearest_with_side(seen)
+            if ns is not None and ns.bc is not None:
+                self.side = int(ns.bc["side"])
+
+    def _dead_reckon_leader(self) -> None:
+        """No relay this tick: keep the last known leader offset, moved by my own last step
+        (the leader is assumed to stand still), so a cut-off robot heads back to it."""
+        if self.leader_offset is not None and self.last_heading is not None:
+            d = self.pid.v_prev * self.cfg.dt_s
+            self.leader_offset = (self.leader_offset[0] - d * math.cos(self.last_heading),
+                                  self.leader_offset[1] - d * math.sin(self.last_heading))
+
+    def _set_leader_info(self, lh: float | None, hops: int, lseq: int, tick: int) -> None:
+        """Accept a relayed leader heading only while its stamp keeps growing."""
+        if lseq > self.lseq:
+            self.lseq, self.lseq_tick = lseq, tick
+        fresh = lh is not None and tick - self.lseq_tick <= LEADER_TIMEOUT_TICKS
+        if lh is not None:
+            self.last_known_lh = lh
+        self.leader_heading = lh if fresh else None
+        self.hops = hops if fresh else -1
+
+    def _follow(self, seen: list[Seen], heading: float) -> tuple[float, float]:
+        if self.cfg.behaviour == "flocking":
+            ref = formation.flock_reference(seen, heading)
+            e = None if ref is None else (ref[0], ref[1], wrap_scalar(ref[2] - heading))
+            return self._track(e, None if ref is None else ref[2], heading, new_target=False)
+        if self.leader_heading is None:
+            self.target, self.target_dist = None, math.inf
+            return self._untracked(self.last_known_lh, heading)
+        tgt, taken_ahead = formation.select_target(
+            self.id, self.side, heading, self.leader_heading, seen, self.target)
+        new = (None if tgt is None else tgt.id) != self.target
+        self.target = None if tgt is None else tgt.id
+        if tgt is None:
+            self.target_dist = math.inf
+            return self._untracked(self.leader_heading, heading, taken_ahead)
+        self.target_dist = tgt.range_m
+        th_t = float(tgt.bc["heading"])  # type: ignore[index]
+        e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
+                           phi_d_for_side(self.side))
+        return self._track(e, th_t, heading, new_target=new)
+
+    def _track(self, e: tuple[float, float, float] | None, slot_heading: float | None,
+               heading: float, new_target: bool) -> tuple[float, float]:
+        """Incremental PID on error e with BSO-tuned (or fixed) gains."""
+        if e is None or slot_heading is None:
+            return self._untracked(None, heading)
+        if new_target or self.last_error is None:
+            self.pid.reset_history(e)
+            self.vel_est.reset()
+            if self.tuner is not None:
+                self.tuner.restart()
+        dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
+        self.vel_est.update(e, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
+        gains = self.fixed
+        if self.tuner is not None:
+            self.tuner.update(TrackState(e, self.pid.e1, self.pid.e2, self.pid.v_prev,
+                                         self.pid.w_prev, self.vel_est.vel, self.vel_est.turn))
+            gains = self.tuner.gains
+        self.gains = gains
+        self.last_error = e
+        return self.pid.command(gains, e)
+
+    def _untracked(self, leader_heading: float | None, heading: float,
+                   taken_ahead: bool = False) -> tuple[float, float]:
+        """Nobody to follow (docs/method.md). Robots of my wing ahead but all taken: fall back
+        along my wing's direction (behind and outwards) at half speed until a free one is
+        ahead. Nobody of my wing ahead, or the leader heading gone stale: head at full speed
+        for a point behind the leader on my wing, using the relayed (or dead-reckoned) offset
+        to the leader. No wing or never heard of a leader: wait."""
+        self.last_error = None
+        if leader_heading is None or self.side == NO_SIDE:
+            return (0.0, 0.0)
+        wing = leader_heading + math.pi - self.side * math.pi / 4.0
+        speed = self.cfg.v_max_mps
+        if taken_ahead or self.leader_offset is None:
+            want = wing
+            speed *= FALLBACK_SPEED_FRACTION
+        else:
+            px = self.leader_offset[0] + APPROACH_DISTANCE_M * math.cos(wing)
+            py = self.leader_offset[1] + APPROACH_DISTANCE_M * math.sin(wing)
+            want = math.atan2(py, px)
+            speed *= min(1.0, math.hypot(px, py) / APPROACH_DISTANCE_M)
+        err = wrap_scalar(want - heading)
+        w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
+        return (speed * max(0.0, math.cos(err)), w)
+
+    # -- the outbox -------------------------------------------------------------------------
+    def _outbox(self, tick: int, v: float, w: float, heading: float) -> dict[str, Any]:
+        tracking = self.last_error is not None
+        gains = getattr(self, "gains", None)
+        tel: dict[str, Any] = {
+            "e": list(self.last_error) if tracking else None,
+            "gains": [float(g) for g in gains] if (tracking and gains is not None) else None,
+            "fbest": self.tuner.best_f if (tracking and self.tuner and self.tuner.started)
+            else None,
+            "fmean": self.tuner.mean_f if (tracking and self.tuner and self.tuner.started)
+            else None,
+        }
+        bc = {
+            "role": "leader" if self.leader else "follower",
+            "heading": heading,
+            "side": self.side,
+            "lh": self.leader_heading,
+            "lseq": self.lseq if self.leader_heading is not None else -1,
+            "hops": self.hops,
+            "target": -1 if self.target is None else self.target,
+            "tdist": self.target_dist if math.isfinite(self.target_dist) else -1.0,
+            "prog": self.progress_m,
+            "lx": None if self.leader_heading is None else self.leader_offset[0],  # type: ignore[index]
+            "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
+        }
+        return {"id": self.id, "seq": self.seq, "tick": tick, "cmd": [v, w], "bc": bc,
+                "tel": tel}

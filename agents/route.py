@@ -1,0 +1,92 @@
+"""The leader's route and how the leader follows it from its own odometry.
+
+A route is a polyline of waypoints given relative to the leader's start, in the compass
+frame (+x east, +y north). The leader has no global position: it dead-reckons its offset
+from its start by integrating its own applied commands with its compass heading, exactly as
+the world integrates eq. (1), so the estimate is exact in the noise-free emulator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from world.kinematics import wrap_scalar
+
+LEADER_SPEED_MPS = 0.25  # half the followers' v_max, so followers can catch up (docs/method.md)
+WAYPOINT_TOLERANCE_M = 0.2
+LOOKAHEAD_GAIN = 2.0  # heading-error gain of the leader's steering, 1/s
+SLOWDOWN_M = 1.5  # the leader slows down linearly over the last metres of its route
+
+ROUTE_NAMES = ("straight", "uturn")
+
+
+def straight_route(length_m: float = 20.0) -> tuple[tuple[float, float], ...]:
+    """The paper's (5,5) -> (5,25): 20 m along +y from the start."""
+    return ((0.0, 0.0), (0.0, length_m))
+
+
+def uturn_route(leg_m: float = 15.0, radius_m: float = 3.0, n_arc: int = 12) -> tuple[
+        tuple[float, float], ...]:
+    """Up +y for leg_m, a half circle of radius_m turning right (clockwise), back down -y."""
+    pts = [(0.0, 0.0), (0.0, leg_m)]
+    for i in range(1, n_arc + 1):
+        a = math.pi * i / n_arc
+        pts.append((radius_m - radius_m * math.cos(a), leg_m + radius_m * math.sin(a)))
+    pts.append((2.0 * radius_m, 0.0))
+    return tuple(pts)
+
+
+def named_route(name: str) -> tuple[tuple[float, float], ...]:
+    if name == "straight":
+        return straight_route()
+    if name == "uturn":
+        return uturn_route()
+    raise ValueError(f"unknown route {name!r}; choose one of {', '.join(ROUTE_NAMES)}")
+
+
+@dataclass
+class RouteFollower:
+    """Leader steering along a waypoint polyline from dead-reckoned odometry."""
+
+    waypoints: tuple[tuple[float, float], ...]
+    speed_mps: float = LEADER_SPEED_MPS
+    x: float = 0.0
+    y: float = 0.0
+    index: int = 1  # next waypoint
+    progress_m: float = 0.0  # distance travelled along the route
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints)
+
+    def remaining_m(self) -> float:
+        if self.done:
+            return 0.0
+        wx, wy = self.waypoints[self.index]
+        rem = math.hypot(wx - self.x, wy - self.y)
+        for a, b in zip(self.waypoints[self.index:], self.waypoints[self.index + 1:], strict=False):
+            rem += math.hypot(b[0] - a[0], b[1] - a[1])
+        return rem
+
+    def command(self, heading: float, w_max: float) -> tuple[float, float]:
+        """(v, w) towards the next waypoint; (0, 0) once the route is done."""
+        while not self.done:
+            wx, wy = self.waypoints[self.index]
+            if math.hypot(wx - self.x, wy - self.y) > WAYPOINT_TOLERANCE_M:
+                break
+            self.index += 1
+        if self.done:
+            return (0.0, 0.0)
+        wx, wy = self.waypoints[self.index]
+        err = wrap_scalar(math.atan2(wy - self.y, wx - self.x) - heading)
+        w = max(-w_max, min(w_max, LOOKAHEAD_GAIN * err))
+        v = self.speed_mps * max(0.0, math.cos(err))
+        v *= min(1.0, max(0.2, self.remaining_m() / SLOWDOWN_M))
+        return (v, w)
+
+    def integrate(self, v: float, heading: float, dt_s: float) -> None:
+        """Odometry: the same Euler step the world applies (eq. 1)."""
+        self.x += v * math.cos(heading) * dt_s
+        self.y += v * math.sin(heading) * dt_s
+        self.progress_m += v * dt_s

@@ -1,0 +1,174 @@
+"""Online tuning of the 9 PID gains by BSO-OS, and how a candidate is evaluated.
+
+Evaluation (docs/method.md, REFERENCE.md s.2 option (b) with its trap avoided): a candidate's
+fitness is the tracking cost of a short rollout of the robot's own unicycle model, driven by
+the incremental PID with that candidate's gains, from the robot's *current* controller state,
+against a slot that keeps moving with the velocity the robot has estimated from its own
+odometry and its detections (a static-target model is the trap: it rewards gains that stop
+the robot). A second rollout from the same state plus a standard disturbance keeps the
+fitness informative once the error is ~0, so gains do not drift on ties. The whole
+population is re-scored with the candidate on every step (one batched rollout), so no stored
+fitness goes stale. Gains live normalised in [0, 1]^9 and are scaled to `GainBounds`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.bso import BsoConfig, BsoOs
+
+# Gain bounds [kp, ki, kd] for x, y, theta; ki and kd are per control step (incremental form).
+# Chosen around the best fixed set found offline (docs/comparison.md) with room on both sides.
+DEFAULT_GAIN_LOWER = (0.0,) * 9
+DEFAULT_GAIN_UPPER = (2.0, 0.2, 2.0, 4.0, 0.2, 4.0, 4.0, 0.2, 4.0)
+
+
+@dataclass(frozen=True)
+class GainBounds:
+    lower: tuple[float, ...] = DEFAULT_GAIN_LOWER
+    upper: tuple[float, ...] = DEFAULT_GAIN_UPPER
+
+    def scale(self, unit: np.ndarray) -> np.ndarray:
+        """Map normalised gains in [0, 1] (any leading shape, last axis 9) to gains."""
+        lo, hi = np.asarray(self.lower), np.asarray(self.upper)
+        return lo + np.asarray(unit) * (hi - lo)
+
+
+@dataclass(frozen=True)
+class TunerConfig:
+    """Online BSO-OS tuner options (defaults and their reasons: docs/method.md)."""
+
+    population: int = 20
+    perc_e: float = 0.1
+    p_e: float = 0.2
+    p_one: float = 0.8
+    p_disrupt: float = 0.1
+    period_T: float = 200.0  # steps of one step-size cycle (eq. 18 with t modulo T)
+    slope_k: float = 20.0  # logsig slope, scaled with T (T/10) so each cycle decays
+    step_scale: float = 0.2  # xi in normalised-gain units
+    horizon_steps: int = 10  # rollout length (1 s at dt = 0.1 s)
+    theta_weight: float = 0.1  # weight of e_theta^2 against e_x^2 + e_y^2 (m^2 per rad^2)
+    disturbance: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, m, rad
+    disturbance_weight: float = 1.0
+    bounds: GainBounds = field(default_factory=GainBounds)
+
+    def bso_config(self) -> BsoConfig:
+        return BsoConfig(
+            population=self.population, perc_e=self.perc_e, p_e=self.p_e, p_one=self.p_one,
+            p_disrupt=self.p_disrupt, slope_k=self.slope_k, horizon_T=self.period_T,
+            cyclic=True, step_scale=self.step_scale, generation_size=1,
+        )
+
+
+@dataclass(frozen=True)
+class TrackState:
+    """What the rollout starts from, all in the follower frame at step k."""
+
+    e: tuple[float, float, float]  # e(k)
+    e1: tuple[float, float, float]  # e(k-1)
+    e2: tuple[float, float, float]  # e(k-2)
+    v_prev: float
+    w_prev: float
+    slot_vel: tuple[float, float]  # estimated slot velocity (m/s) in the follower frame
+    slot_turn: float  # estimated slot turn rate (rad/s)
+
+
+def rollout_cost(
+    gains: np.ndarray,
+    st: TrackState,
+    dt_s: float,
+    v_max: float,
+    w_max: float,
+    horizon: int,
+    theta_weight: float,
+    offset: np.ndarray | None = None,
+) -> np.ndarray:
+    """Mean tracking cost of `horizon` steps of eqs. (1) + (11)-(14) per gain row.
+
+    gains: (c, 9). offset: (c, 3) constant slot offsets (a disturbance), or None.
+    Positions are complex numbers (x + iy) in the frame of the follower at step k. The PID
+    increment is written as A e(k) + B e(k-1) + C e(k-2) with A = kp + ki + kd,
+    B = -(kp + 2 kd), C = kd: the same sum as eq. (11), fewer array operations.
+    """
+    c = gains.shape[0]
+    off = np.zeros((3, c)) if offset is None else offset.T
+    E = np.asarray(st.e)[:, None] + off  # (3, c)
+    E1 = np.asarray(st.e1)[:, None] + off
+    E2 = np.asarray(st.e2)[:, None] + off
+    Kp, Ki, Kd = gains[:, 0::3].T, gains[:, 1::3].T, gains[:, 2::3].T  # (3, c) each
+    A, B, C = Kp + Ki + Kd, -(Kp + 2.0 * Kd), Kd
+    t = dt_s * np.arange(1, horizon + 1)[:, None]  # (H, 1)
+    slot = (E[0] + 1j * E[1])[None, :] + (st.slot_vel[0] + 1j * st.slot_vel[1]) * t
+    slot_th = E[2][None, :] + st.slot_turn * t
+    z = np.zeros(c, dtype=complex)
+    h = np.ones(c, dtype=complex)  # exp(i theta), theta = 0 at step k
+    th = np.zeros(c)
+    v = np.full(c, st.v_prev)
+    w = np.full(c, st.w_prev)
+    cost = np.zeros(c)
+    for j in range(horizon):
+        U = A * E + B * E1 + C * E2
+        v = np.minimum(np.maximum(v + U[0], 0.0), v_max)
+        w = np.minimum(np.maximum(w + U[1] + U[2], -w_max), w_max)
+        z += (v * dt_s) * h
+        th += w * dt_s
+        h = np.exp(1j * th)
+        err = (slot[j] - z) * h.conj()
+        E2, E1 = E1, E
+        E = np.empty((3, c))
+        E[0] = err.real
+        E[1] = err.imag
+        E[2] = slot_th[j] - th
+        cost += E[0] * E[0] + E[1] * E[1] + theta_weight * (E[2] * E[2])
+    return cost / horizon
+
+
+class OnlineTuner:
+    """BSO-OS over normalised gains, scored by `rollout_cost` on the robot's current state."""
+
+    def __init__(self, cfg: TunerConfig, rng: np.random.Generator, dt_s: float,
+                 v_max: float, w_max: float) -> None:
+        self.cfg = cfg
+        self.dt_s, self.v_max, self.w_max = dt_s, v_max, w_max
+        self.bso = BsoOs(cfg.bso_config(), np.zeros(9), np.ones(9), rng)
+        self.started = False
+        self.mean_f = float("nan")
+
+    def _fitness(self, st: TrackState) -> callable:  # type: ignore[valid-type]
+        cfg = self.cfg
+
+        def evaluate(unit: np.ndarray) -> np.ndarray:
+            m = unit.shape[0]
+            g = cfg.bounds.scale(unit)
+            both = np.vstack([g, g])
+            off = np.zeros((2 * m, 3))
+            off[m:] = cfg.disturbance
+            cost = rollout_cost(both, st, self.dt_s, self.v_max, self.w_max,
+                                cfg.horizon_steps, cfg.theta_weight, off)
+            return cost[:m] + cfg.disturbance_weight * cost[m:]
+
+        return evaluate
+
+    def update(self, st: TrackState) -> None:
+        """One tuning step (Algorithm 3, lines 7-21): a candidate, scored with the population."""
+        evaluate = self._fitness(st)
+        if not self.started:
+            self.bso.initialize(evaluate)
+            self.started = True
+        else:
+            self.bso.step(evaluate, reevaluate=True)
+        self.mean_f = float(np.mean(self.bso.fit))
+
+    def restart(self) -> None:
+        """The target changed: large steps again (eq. 18 restarted)."""
+        self.bso.restart_schedule()
+
+    @property
+    def gains(self) -> np.ndarray:
+        return self.cfg.bounds.scale(self.bso.best_x)
+
+    @property
+    def best_f(self) -> float:
+        return self.bso.best_f

@@ -1,0 +1,1 @@
+"""Launcher: the `launcher` command (simulate, spawn, ...), run logs and summaries."""

@@ -1,0 +1,69 @@
+"""The in-process engine: world + N robots in one process, lockstep, deterministic.
+
+Messages take the same path they take on the network, minus the network: every inbox and
+outbox is encoded to msgpack bytes and decoded with the checked decoders of `wire`, so the
+robots see exactly the dicts a robot process would.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.robot import Robot, RobotConfig
+from launcher.runlog import RunLog, write_summary
+from wire.messages import decode_inbox, decode_outbox, encode, outbox_message
+from world.world import World, WorldConfig
+
+LEADER_ID = 0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    n_robots: int
+    steps: int
+    seed: int
+    route: str = "straight"
+    world: WorldConfig | None = None
+    robot: RobotConfig = field(default_factory=RobotConfig)
+
+    def world_config(self) -> WorldConfig:
+        return self.world or WorldConfig(n_robots=self.n_robots, dt_s=self.robot.dt_s)
+
+    def describe(self) -> dict[str, Any]:
+        r = self.robot
+        return {"n_robots": self.n_robots, "steps": self.steps, "seed": self.seed,
+                "dt_s": r.dt_s, "route": self.route, "behaviour": r.behaviour,
+                "tuning": r.tuning}
+
+
+StepHook = Callable[[int, float], None]
+
+
+def run_inprocess(cfg: RunConfig, out_dir: Path | None,
+                  on_step: StepHook | None = None) -> dict[str, Any]:
+    """Run cfg.steps ticks; write CSVs + summary.json to out_dir (if given); return summary."""
+    world = World(cfg.world_config(), cfg.seed)
+    robots = {i: Robot(i, cfg.robot, cfg.seed, leader=(i == LEADER_ID)) for i in world.ids}
+    log = RunLog(out_dir, cfg.n_robots, LEADER_ID, cfg.robot.l_d_m)
+    t0 = time.perf_counter()
+    for k in range(cfg.steps):
+        outs = {}
+        for i, msg in world.inboxes().items():
+            inbox = decode_inbox(encode(msg), expect_to=i)
+            out = robots[i].step(inbox)
+            outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
+        err = log.record(k, world.poses, outs)
+        world.apply(outs)
+        if on_step is not None:
+            on_step(k + 1, err)
+    wall = time.perf_counter() - t0
+    log.close_series(world.poses)
+    timing = {"steps_per_s": cfg.steps / wall if wall > 0 else 0.0, "wall_s": wall}
+    summary = log.summary({"mode": "inprocess", **cfg.describe()}, world.poses, timing)
+    if out_dir is not None:
+        write_summary(out_dir, summary)
+    return summary

@@ -1,0 +1,121 @@
+"""Range-and-bearing sensing: who each robot detects, eq. (2) of the paper read backwards.
+
+`detections` returns, per robot, the robots within the sensor range as (id, range m,
+bearing rad in the robot's own frame), optionally noisy and limited to a field of view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from world.kinematics import wrap_angle
+
+SENSOR_RANGE_M = 10.0  # paper, section V.A
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Range-and-bearing sensor model.
+
+    fov_rad is the full opening angle centred on the heading; 2*pi (the default) is a
+    360-degree sensor (REFERENCE.md s.2 explains why a pi/2 cone is a poor default).
+    """
+
+    range_m: float = SENSOR_RANGE_M
+    fov_rad: float = 2.0 * math.pi
+    range_noise_m: float = 0.0
+    bearing_noise_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.range_m > 0 and math.isfinite(self.range_m)):
+            raise ValueError(f"sensor range must be positive and finite, got {self.range_m}")
+        if not (0 < self.fov_rad <= 2.0 * math.pi):
+            raise ValueError(f"field of view must be in (0, 2*pi], got {self.fov_rad}")
+        if self.range_noise_m < 0 or self.bearing_noise_rad < 0:
+            raise ValueError("noise standard deviations must be >= 0")
+
+
+Detection = tuple[int, float, float]  # (robot id, range m, bearing rad)
+
+
+def pairwise(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (N, N) and bearings (N, N): bearing[i, j] of robot j in robot i's frame."""
+    dx = poses[None, :, 0] - poses[:, None, 0]
+    dy = poses[None, :, 1] - poses[:, None, 1]
+    dist = np.hypot(dx, dy)
+    bearing = wrap_angle(np.arctan2(dy, dx) - poses[:, None, 2])
+    return dist, np.asarray(bearing)
+
+
+def visible_mask(dist: np.ndarray, bearing: np.ndarray, cfg: SensorConfig) -> np.ndarray:
+    """(N, N) bool: robot i senses robot j (in range, in field of view, not itself)."""
+    mask = dist <= cfg.range_m
+    np.fill_diagonal(mask, False)
+    if cfg.fov_rad < 2.0 * math.pi:
+        mask &= np.abs(bearing) <= cfg.fov_rad / 2.0
+    return mask
+
+
+def detections(
+    poses: np.ndarray,
+    ids: list[int],
+    cfg: SensorConfig,
+    rng: np.random.Generator | None = None,
+    present: np.ndarray | None = None,
+) -> list[list[Detection]]:
+    """For each robot i, the detections of the robots it senses, sorted by id.
+
+    `present` masks bodies that exist in the world (absent ones are neither seen nor see).
+    Noise, when configured, is Gaussian and drawn from `rng` in a fixed order (row-major
+    over the visible pairs), so a seed reproduces it. Noisy ranges are clipped at 0.
+    """
+    dist, bearing = pairwise(poses)
+    mask = visible_mask(dist, bearing, cfg)
+    if present is not None:
+        mask &= present[None, :] & present[:, None]
+    noisy = cfg.range_noise_m > 0 or cfg.bearing_noise_rad > 0
+    if noisy:
+        if rng is None:
+            raise ValueError("a random generator is required for noisy sensing")
+        idx = np.nonzero(mask)
+        n = idx[0].size
+        dist = dist.copy()
+        bearing = bearing.copy()
+        dist[idx] = np.maximum(dist[idx] + rng.normal(0.0, cfg.range_noise_m, n), 0.0)
+        bearing[idx] = wrap_angle(bearing[idx] + rng.normal(0.0, cfg.bearing_noise_rad, n))
+    out: list[list[Detection]] = []
+    for i in range(len(ids)):
+        js = np.flatnonzero(mask[i])
+        out.append([(ids[j], float(dist[i, j]), float(bearing[i, j])) for j in js])
+    return out
+
+
+def min_separation(poses: np.ndarray, present: np.ndarray | None = None) -> float:
+    """Smallest distance between two (present) robots; inf for fewer than two."""
+    p = poses if present is None else poses[present]
+    if len(p) < 2:
+        return math.inf
+    dist, _ = pairwise(p)
+    np.fill_diagonal(dist, np.inf)
+    return float(dist.min())
+
+
+def is_connected(poses: np.ndarray, range_m: float) -> bool:
+    """True if the undirected graph 'within range_m' over all robots is connected."""
+    n = len(poses)
+    if n <= 1:
+        return True
+    dist, _ = pairwise(poses)
+    adj = dist <= range_m
+    seen = np.zeros(n, dtype=bool)
+    seen[0] = True
+    frontier = [0]
+    while frontier:
+        i = frontier.pop()
+        new = np.flatnonzero(adj[i] & ~seen)
+        seen[new] = True
+        frontier.extend(new.tolist())
+    return bool(seen.all())

@@ -1,0 +1,83 @@
+"""The world: ground-truth poses, what each robot may receive, and one integration step.
+
+`World.inboxes()` builds tick k's inbox for every live robot from the poses at k and the
+broadcasts received at k-1 (a broadcast reaches robots one tick after it was sent, as on a
+real radio); `World.apply(outboxes)` stores the broadcasts and integrates eq. (1) once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from world import kinematics, placement, sensing
+from world.kinematics import DT_S, Limits
+from world.sensing import SensorConfig
+from wire.messages import inbox_message
+
+WORLD_SEED_KEY = 0  # spawn_key of the world's own stream (sensor noise)
+PLACEMENT_SEED_KEY = 2  # spawn_key of the initial placement
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    n_robots: int
+    dt_s: float = DT_S
+    limits: Limits = field(default_factory=Limits)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    area_m: float = placement.AREA_M
+
+    def __post_init__(self) -> None:
+        if self.n_robots < 1:
+            raise ValueError(f"need at least 1 robot, got {self.n_robots}")
+        if not self.dt_s > 0:
+            raise ValueError(f"dt must be positive, got {self.dt_s}")
+
+
+class World:
+    """Ground truth for robots 0..N-1 (robot 0 starts as the leader)."""
+
+    def __init__(self, cfg: WorldConfig, seed: int) -> None:
+        self.cfg = cfg
+        self.ids = list(range(cfg.n_robots))
+        self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(WORLD_SEED_KEY,)))
+        place_rng = np.random.default_rng(
+            np.random.SeedSequence(seed, spawn_key=(PLACEMENT_SEED_KEY,)))
+        self.poses = placement.place(cfg.n_robots, place_rng, cfg.area_m, cfg.sensor.range_m)
+        self.present = np.ones(cfg.n_robots, dtype=bool)  # bodies in the world
+        self.broadcasts: dict[int, dict[str, Any]] = {}
+        self.last_cmd = np.zeros((cfg.n_robots, 2))
+        self.tick = 0
+
+    @property
+    def t_s(self) -> float:
+        return self.tick * self.cfg.dt_s
+
+    def detections(self) -> list[list[sensing.Detection]]:
+        return sensing.detections(self.poses, self.ids, self.cfg.sensor, self.rng, self.present)
+
+    def inboxes(self, to: list[int] | None = None) -> dict[int, dict[str, Any]]:
+        """Tick k's inbox message for each id in `to` (default: every present robot)."""
+        dets = self.detections()
+        out = {}
+        for i in self.ids if to is None else to:
+            det = [[j, r, b] for j, r, b in dets[i]]
+            bc = [[j, self.broadcasts[j]] for j, _, _ in dets[i] if j in self.broadcasts]
+            out[i] = inbox_message(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
+                                   det, bc)
+        return out
+
+    def apply(self, outboxes: dict[int, dict[str, Any]]) -> None:
+        """Store broadcasts and integrate one step; a robot without an outbox stands still
+        and its previous broadcast is withdrawn (it said nothing this tick)."""
+        cmd = np.zeros((self.cfg.n_robots, 2))
+        new_bc: dict[int, dict[str, Any]] = {}
+        for i, out in outboxes.items():
+            cmd[i] = out["cmd"]
+            new_bc[i] = out["bc"]
+        self.broadcasts = new_bc
+        self.last_cmd = kinematics.saturate(cmd, self.cfg.limits)
+        self.poses = kinematics.step(self.poses, self.last_cmd, self.cfg.dt_s, self.cfg.limits)
+        self.tick += 1
