@@ -145,24 +145,27 @@ class BsoOs:
         self.pop[i, d] = self.rng.uniform(self.lower[d], self.upper[d])
         return i
 
-    def step(self, evaluate: Evaluate, reevaluate: bool = False) -> None:
-        """One candidate: disrupt (once per generation), propose, evaluate, select.
+    def step(self, evaluate: Evaluate, reevaluate: bool = False, candidates: int = 1) -> None:
+        """`candidates` new individuals: disrupt (once per generation), propose, evaluate in
+        one batch, select (each against the individual of its own round-robin index).
 
-        reevaluate=True scores the whole population again together with the candidate, so
+        reevaluate=True scores the whole population again together with the candidates, so
         every comparison is between fitnesses measured on the same state (online use).
         """
         disrupted = self._disrupt() if self.asks % self.gen_size == 0 else None
-        cand, idx = self.propose()
+        proposals = [self.propose() for _ in range(candidates)]
+        cands = np.vstack([c for c, _ in proposals])
         if reevaluate:
-            f = np.asarray(evaluate(np.vstack([self.pop, cand[None, :]])), dtype=float)
-            self.fit = f[:-1].copy()
-            f_cand = float(f[-1])
+            f = np.asarray(evaluate(np.vstack([self.pop, cands])), dtype=float)
+            self.fit = f[: self.cfg.population].copy()
+            f_cands = f[self.cfg.population :]
         elif disrupted is not None:
-            f = np.asarray(evaluate(np.vstack([self.pop[disrupted][None, :], cand[None, :]])))
+            f = np.asarray(evaluate(np.vstack([self.pop[disrupted][None, :], cands])))
             self.fit[disrupted] = float(f[0])
-            f_cand = float(f[1])
+            f_cands = f[1:]
         else:
-            f_cand = float(np.asarray(evaluate(cand[None, :]))[0])
-        if f_cand < self.fit[idx]:
-            self.pop[idx] = cand
-            self.fit[idx] = f_cand
+            f_cands = np.asarray(evaluate(cands), dtype=float)
+        for (cand, idx), fc in zip(proposals, f_cands, strict=True):
+            if fc < self.fit[idx]:
+                self.pop[idx] = cand
+                self.fit[idx] = float(fc)

@@ -6,9 +6,11 @@
 3. A robot that cannot sense the leader copies the side of the nearest robot that has one and
    relays the leader heading of the neighbour fewest hops from the leader (hops + 1).
 4. Each robot follows the closest robot "in front on the inner side": the leader or a robot of
-   its own wing that is ahead of it along the leader heading by more than AHEAD_MARGIN_M,
-   and that no closer robot of its wing already follows ("taken": a neighbour of the same
-   wing broadcasts that target with a smaller (distance, id)).
+   its own wing that is already in formation ("formed": tracking its own slot closely), ahead
+   of it along the leader heading by more than AHEAD_MARGIN_M, and that no closer robot of
+   its wing already follows ("taken": a neighbour of the same wing broadcasts that target
+   with a smaller distance). The V thus grows from the leader outwards, one slot at a time
+   per wing tail, instead of robots chasing each other far from it.
 
 Why this is a V (docs/method.md): a wing's robots only follow the leader or robots strictly
 ahead of them along one direction, so follow edges cannot form a cycle; the taken rule leaves
@@ -24,7 +26,11 @@ from typing import Any
 from agents.geometry import LEFT, NO_SIDE, RIGHT
 
 AHEAD_MARGIN_M = 0.25  # < l_d cos(pi/4) = 0.71 m, the along-track spacing of the V
+KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
+JOIN_BEYOND_M = 1.5  # a joining robot aims this far beyond its wing's tail ...
+JOIN_OUTSIDE_M = 0.7  # ... and this far outside the wing line
+CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
 
 
 @dataclass(frozen=True)
@@ -82,13 +88,21 @@ def along(seen: Seen, own_heading: float, leader_heading: float) -> float:
     return dx * math.cos(leader_heading) + dy * math.sin(leader_heading)
 
 
-def taken_by_other(cand: Seen, me: int, side: int, neighbours: list[Seen]) -> bool:
-    """A neighbour of my wing follows `cand` from closer than I am (ties: smaller id)."""
+def taken_by_other(cand: Seen, me: int, side: int, neighbours: list[Seen],
+                   current: int | None) -> bool:
+    """A neighbour of my wing follows `cand` and keeps it against me: if I follow `cand`
+    too, the smaller (distance, id) keeps it; if I do not yet, I must be closer by
+    CLAIM_MARGIN_M to take it (the incumbent's advantage, so claims do not churn)."""
+    margin = 0.0 if cand.id == current else CLAIM_MARGIN_M
     for s in neighbours:
         bc = s.bc
-        if (bc is not None and s.id != me and bc.get("side") == side
-                and bc.get("target") == cand.id
-                and (bc.get("tdist", math.inf), s.id) < (cand.range_m, me)):
+        if (bc is None or s.id == me or bc.get("side") != side
+                or bc.get("target") != cand.id):
+            continue
+        if margin == 0.0:
+            if (bc["tdist"], s.id) < (cand.range_m, me):
+                return True
+        elif bc["tdist"] < cand.range_m + margin:
             return True
     return False
 
@@ -96,25 +110,51 @@ def taken_by_other(cand: Seen, me: int, side: int, neighbours: list[Seen]) -> bo
 def select_target(
     me: int, side: int, own_heading: float, leader_heading: float,
     neighbours: list[Seen], current: int | None,
-) -> tuple[Seen | None, bool]:
-    """Step 4 of the cascade: (the target to follow or None, whether robots of my wing are
-    ahead of me but all taken). `Robot._untracked` decides what a robot without one does."""
+) -> Seen | None:
+    """Step 4 of the cascade: the target to follow, or None (`Robot._untracked` then)."""
     if side not in (LEFT, RIGHT):
-        return (None, False)
+        return None
     ahead = [
         s for s in neighbours
         if s.bc is not None
-        and (s.role == "leader" or s.bc.get("side") == side)
-        and along(s, own_heading, leader_heading) > AHEAD_MARGIN_M
+        and (s.role == "leader" or (s.bc.get("side") == side
+                                    and (s.bc.get("formed") or s.id == current)))
+        and along(s, own_heading, leader_heading) > (
+            KEEP_AHEAD_M if s.id == current else AHEAD_MARGIN_M)
     ]
-    cands = [s for s in ahead if not taken_by_other(s, me, side, neighbours)]
+    cands = [s for s in ahead if not taken_by_other(s, me, side, neighbours, current)]
     if not cands:
-        return (None, bool(ahead))
+        return None
     best = min(cands, key=lambda s: (s.range_m, s.id))
     keep = next((s for s in cands if s.id == current), None)
     if keep is not None and keep.range_m <= best.range_m + SWITCH_HYSTERESIS_M:
-        return (keep, False)
-    return (best, False)
+        return keep
+    return best
+
+
+def wing_direction(leader_heading: float, side: int) -> float:
+    """Direction (rad, compass frame) in which a wing extends from the leader: behind and
+    to the right for the right wing, behind and to the left for the left wing."""
+    return leader_heading + math.pi - side * math.pi / 4.0
+
+
+def join_point(leader_offset: tuple[float, float], leader_heading: float, side: int,
+               own_heading: float, neighbours: list[Seen]) -> tuple[float, float]:
+    """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
+    wing's line, one spacing beyond the farthest formed robot of that wing it can sense,
+    and JOIN_OUTSIDE_M outside the line so it does not drive through the wing."""
+    wd = wing_direction(leader_heading, side)
+    ux, uy = math.cos(wd), math.sin(wd)
+    tail = 0.0
+    for s in neighbours:
+        if s.bc is None or s.bc.get("side") != side or not s.bc.get("formed"):
+            continue
+        ox, oy = offset(s, own_heading)
+        tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)
+    reach = tail + JOIN_BEYOND_M
+    out = wd - side * math.pi / 2.0  # perpendicular to the wing, away from the V's inside
+    return (leader_offset[0] + reach * ux + JOIN_OUTSIDE_M * math.cos(out),
+            leader_offset[1] + reach * uy + JOIN_OUTSIDE_M * math.sin(out))
 
 
 def flock_reference(neighbours: list[Seen], own_heading: float) -> tuple[float, float, float] | None:

@@ -23,12 +23,18 @@ from agents.tuner import OnlineTuner, TrackState, TunerConfig
 from world.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
 
 # A good fixed gain set, found offline (scripts/compare_tuning.py, docs/comparison.md).
-DEFAULT_FIXED_GAINS = (0.8, 0.02, 0.0, 1.5, 0.0, 0.5, 1.5, 0.0, 0.0)
+DEFAULT_FIXED_GAINS = (1.772, 0.176, 0.0, 2.824, 0.09, 0.0, 3.335, 0.153, 0.0)
 NAIVE_FIXED_GAINS = (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5, 0.0, 0.0)  # a plain P controller
 VEL_FILTER_ALPHA = 0.3  # EMA weight of a new slot-velocity sample
-FALLBACK_SPEED_FRACTION = 0.5  # of v_max, for a robot with a wing but nobody to follow
-APPROACH_DISTANCE_M = 2.0  # a robot with nobody ahead heads this far behind the leader, on its wing
-HEADING_GAIN = 2.0  # 1/s, turning towards a wanted heading when not tracking
+VEL_WARMUP_SAMPLES = 10  # samples before the slot-velocity estimate is trusted
+HEADING_GAIN = 2.0
+REAPPROACH_AHEAD_M = 0.15  # past the slot by more than this, with the slot (nearly) still:
+SLOT_STILL_MPS = 0.05  # ... the robot cannot back up (v >= 0), so it circles back behind it
+STILL_TICKS = 30  # ... for 3 s in a row (a slot pausing for a jam is not a stopped swarm)
+REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slot
+REAPPROACH_DONE_M = 0.15
+FORMED_IN_M = 0.25  # tracking error below which a robot counts as in formation ...
+FORMED_OUT_M = 0.6  # ... and above which it no longer does (hysteresis)
 LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
@@ -73,6 +79,7 @@ class SlotVelocityEstimator:
 
     def reset(self) -> None:
         self.prev: tuple[float, float, float] | None = None  # slot (x, y, heading abs)
+        self.samples = 0
         self.vel = (0.0, 0.0)
         self.turn = 0.0
 
@@ -89,6 +96,7 @@ class SlotVelocityEstimator:
             self.vel = (a * vx + (1 - a) * self.vel[0], a * vy + (1 - a) * self.vel[1])
             turn = wrap_scalar(slot_heading - self.prev[2]) / dt_s
             self.turn = a * turn + (1 - a) * self.turn
+            self.samples += 1
         self.prev = (e[0], e[1], slot_heading)
 
 
@@ -117,9 +125,13 @@ class Robot:
                       if cfg.tuning == "bso" else None)
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
+        self.gains: np.ndarray | None = None
         self.route = RouteFollower(cfg.route, cfg.leader_speed_mps)
         self.last_heading: float | None = None
         self.last_error: tuple[float, float, float] | None = None
+        self.reapproach = False
+        self.formed = False
+        self.still_ticks = 0
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
@@ -204,14 +216,14 @@ class Robot:
             return self._track(e, None if ref is None else ref[2], heading, new_target=False)
         if self.leader_heading is None:
             self.target, self.target_dist = None, math.inf
-            return self._untracked(self.last_known_lh, heading)
-        tgt, taken_ahead = formation.select_target(
+            return self._untracked(self.last_known_lh, heading, seen)
+        tgt = formation.select_target(
             self.id, self.side, heading, self.leader_heading, seen, self.target)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
         if tgt is None:
             self.target_dist = math.inf
-            return self._untracked(self.leader_heading, heading, taken_ahead)
+            return self._untracked(self.leader_heading, heading, seen)
         self.target_dist = tgt.range_m
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
         e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
@@ -224,12 +236,16 @@ class Robot:
         if e is None or slot_heading is None:
             return self._untracked(None, heading)
         if new_target or self.last_error is None:
+            self.reapproach = False
+            self.formed = False
             self.pid.reset_history(e)
             self.vel_est.reset()
             if self.tuner is not None:
                 self.tuner.restart()
         dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
         self.vel_est.update(e, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
+        if self._needs_reapproach(e):
+            return self._reapproach(e)
         gains = self.fixed
         if self.tuner is not None:
             self.tuner.update(TrackState(e, self.pid.e1, self.pid.e2, self.pid.v_prev,
@@ -237,36 +253,57 @@ class Robot:
             gains = self.tuner.gains
         self.gains = gains
         self.last_error = e
+        err = math.hypot(e[0], e[1])
+        self.formed = err < FORMED_IN_M or (self.formed and err < FORMED_OUT_M)
         return self.pid.command(gains, e)
 
-    def _untracked(self, leader_heading: float | None, heading: float,
-                   taken_ahead: bool = False) -> tuple[float, float]:
-        """Nobody to follow (docs/method.md). Robots of my wing ahead but all taken: fall back
-        along my wing's direction (behind and outwards) at half speed until a free one is
-        ahead. Nobody of my wing ahead, or the leader heading gone stale: head at full speed
-        for a point behind the leader on my wing, using the relayed (or dead-reckoned) offset
-        to the leader. No wing or never heard of a leader: wait."""
-        self.last_error = None
-        if leader_heading is None or self.side == NO_SIDE:
-            return (0.0, 0.0)
-        wing = leader_heading + math.pi - self.side * math.pi / 4.0
-        speed = self.cfg.v_max_mps
-        if taken_ahead or self.leader_offset is None:
-            want = wing
-            speed *= FALLBACK_SPEED_FRACTION
-        else:
-            px = self.leader_offset[0] + APPROACH_DISTANCE_M * math.cos(wing)
-            py = self.leader_offset[1] + APPROACH_DISTANCE_M * math.sin(wing)
-            want = math.atan2(py, px)
-            speed *= min(1.0, math.hypot(px, py) / APPROACH_DISTANCE_M)
-        err = wrap_scalar(want - heading)
+    def _needs_reapproach(self, e: tuple[float, float, float]) -> bool:
+        """Past a slot that stands still: the PID (v >= 0) could never get back to it."""
+        slow = (self.vel_est.samples >= VEL_WARMUP_SAMPLES
+                and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
+        self.still_ticks = self.still_ticks + 1 if slow else 0
+        if not self.reapproach and e[0] < -REAPPROACH_AHEAD_M and \
+                self.still_ticks >= STILL_TICKS:
+            self.reapproach = True
+        return self.reapproach
+
+    def _reapproach(self, e: tuple[float, float, float]) -> tuple[float, float]:
+        """Go-to-point to REAPPROACH_BACK_M behind the slot; then the PID takes over again."""
+        px = e[0] - REAPPROACH_BACK_M * math.cos(e[2])
+        py = e[1] - REAPPROACH_BACK_M * math.sin(e[2])
+        dist = math.hypot(px, py)
+        if dist < REAPPROACH_DONE_M:
+            self.reapproach = False
+            self.pid.reset_history(e)
+            self.last_error = e
+            return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
+        self.last_error = e
+        err = math.atan2(py, px)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
+        v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
+        return (v, w)
+
+    def _untracked(self, leader_heading: float | None, heading: float,
+                   seen: list[Seen] | None = None) -> tuple[float, float]:
+        """Nobody to follow (docs/method.md): head at full speed for the join point of my
+        wing (just beyond and outside its farthest formed robot I sense), from the relayed
+        or, when cut off, dead-reckoned offset to the leader. No wing or never heard of a
+        leader: wait where I am."""
+        self.last_error = None
+        self.formed = False
+        if leader_heading is None or self.side == NO_SIDE or self.leader_offset is None:
+            return (0.0, 0.0)
+        px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
+                                      seen or [])
+        err = wrap_scalar(math.atan2(py, px) - heading)
+        w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
+        speed = self.cfg.v_max_mps * min(1.0, math.hypot(px, py))
         return (speed * max(0.0, math.cos(err)), w)
 
     # -- the outbox -------------------------------------------------------------------------
     def _outbox(self, tick: int, v: float, w: float, heading: float) -> dict[str, Any]:
         tracking = self.last_error is not None
-        gains = getattr(self, "gains", None)
+        gains = self.gains
         tel: dict[str, Any] = {
             "e": list(self.last_error) if tracking else None,
             "gains": [float(g) for g in gains] if (tracking and gains is not None) else None,
@@ -285,6 +322,7 @@ class Robot:
             "target": -1 if self.target is None else self.target,
             "tdist": self.target_dist if math.isfinite(self.target_dist) else -1.0,
             "prog": self.progress_m,
+            "formed": self.leader or self.formed,
             "lx": None if self.leader_heading is None else self.leader_offset[0],  # type: ignore[index]
             "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
         }

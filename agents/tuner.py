@@ -48,10 +48,12 @@ class TunerConfig:
     period_T: float = 200.0  # steps of one step-size cycle (eq. 18 with t modulo T)
     slope_k: float = 20.0  # logsig slope, scaled with T (T/10) so each cycle decays
     step_scale: float = 0.2  # xi in normalised-gain units
-    horizon_steps: int = 10  # rollout length (1 s at dt = 0.1 s)
+    horizon_steps: int = 20  # rollout length (2 s at dt = 0.1 s); 1 s is too short (method.md)
+    update_every: int = 2  # control steps per tuning update ...
+    candidates_per_update: int = 2  # ... each scoring this many candidates: one per step
     theta_weight: float = 0.1  # weight of e_theta^2 against e_x^2 + e_y^2 (m^2 per rad^2)
     disturbance: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, m, rad
-    disturbance_weight: float = 1.0
+    disturbance_weight: float = 0.3
     bounds: GainBounds = field(default_factory=GainBounds)
 
     def bso_config(self) -> BsoConfig:
@@ -134,6 +136,7 @@ class OnlineTuner:
         self.dt_s, self.v_max, self.w_max = dt_s, v_max, w_max
         self.bso = BsoOs(cfg.bso_config(), np.zeros(9), np.ones(9), rng)
         self.started = False
+        self.calls = 0
         self.mean_f = float("nan")
 
     def _fitness(self, st: TrackState) -> callable:  # type: ignore[valid-type]
@@ -142,6 +145,9 @@ class OnlineTuner:
         def evaluate(unit: np.ndarray) -> np.ndarray:
             m = unit.shape[0]
             g = cfg.bounds.scale(unit)
+            if cfg.disturbance_weight == 0.0:
+                return rollout_cost(g, st, self.dt_s, self.v_max, self.w_max,
+                                    cfg.horizon_steps, cfg.theta_weight)
             both = np.vstack([g, g])
             off = np.zeros((2 * m, 3))
             off[m:] = cfg.disturbance
@@ -153,12 +159,15 @@ class OnlineTuner:
 
     def update(self, st: TrackState) -> None:
         """One tuning step (Algorithm 3, lines 7-21): a candidate, scored with the population."""
+        self.calls += 1
+        if self.started and (self.calls - 1) % self.cfg.update_every:
+            return
         evaluate = self._fitness(st)
         if not self.started:
             self.bso.initialize(evaluate)
             self.started = True
         else:
-            self.bso.step(evaluate, reevaluate=True)
+            self.bso.step(evaluate, reevaluate=True, candidates=self.cfg.candidates_per_update)
         self.mean_f = float(np.mean(self.bso.fit))
 
     def restart(self) -> None:

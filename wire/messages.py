@@ -10,7 +10,8 @@ outbox (robot i -> world, one per tick): the robot's command, broadcast and tele
      "bc": broadcast, "tel": telemetry}
 broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
-            "lx", "ly": relayed offset to the leader, compass frame, or None} (docs/protocol.md has every field).
+            "lx", "ly": relayed offset to the leader, compass frame, or None,
+            "formed": bool, tracking its slot closely (the leader: always)} (docs/protocol.md has every field).
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
 and drop. Encoding is deterministic (same dict, same bytes).
@@ -28,7 +29,7 @@ MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all i
 MAX_ROBOTS = 4096
 MAX_ID = 65535
 ROLES = ("leader", "follower")
-BC_FIELDS = {"role", "heading", "side", "lh", "lseq", "hops", "target", "tdist", "prog", "lx", "ly"}
+BC_FIELDS = {"role", "heading", "side", "lh", "lseq", "hops", "target", "tdist", "prog", "lx", "ly", "formed"}
 TEL_FIELDS = {"e", "gains", "fbest", "fmean"}
 LIMIT_ABS = 1e9  # any float beyond this is nonsense for this world
 
@@ -73,6 +74,12 @@ def _float(v: Any, name: str, lo: float = -LIMIT_ABS, hi: float = LIMIT_ABS) -> 
     return f
 
 
+def _bool(v: Any, name: str) -> bool:
+    if not isinstance(v, bool):
+        raise WireError(f"{name} must be a bool")
+    return v
+
+
 def _opt_float(v: Any, name: str) -> float | None:
     return None if v is None else _float(v, name)
 
@@ -99,6 +106,7 @@ def check_broadcast(bc: Any) -> dict[str, Any]:
         "target": _int(bc["target"], "target", -1, MAX_ID),
         "tdist": _float(bc["tdist"], "tdist", -1.0, LIMIT_ABS),
         "prog": _float(bc["prog"], "prog", 0.0, LIMIT_ABS),
+        "formed": _bool(bc["formed"], "formed"),
         "lx": _opt_float(bc["lx"], "lx"),
         "ly": _opt_float(bc["ly"], "ly"),
     }
