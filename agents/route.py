@@ -15,8 +15,10 @@ from world.kinematics import wrap_scalar
 
 LEADER_SPEED_MPS = 0.25  # half the followers' v_max, so followers can catch up (docs/method.md)
 WAYPOINT_TOLERANCE_M = 0.2
+FINAL_TOLERANCE_M = 0.02  # the last waypoint is reached this closely
+LEADER_DECEL_MPS2 = 0.01  # the leader brakes this gently at the end of its route: followers
+# track a decelerating slot with a lag of about decel / K_i (~6 mm at the default gains)
 LOOKAHEAD_GAIN = 2.0  # heading-error gain of the leader's steering, 1/s
-SLOWDOWN_M = 1.5  # the leader slows down linearly over the last metres of its route
 
 ROUTE_NAMES = ("straight", "uturn")
 
@@ -73,7 +75,9 @@ class RouteFollower:
         """(v, w) towards the next waypoint; (0, 0) once the route is done."""
         while not self.done:
             wx, wy = self.waypoints[self.index]
-            if math.hypot(wx - self.x, wy - self.y) > WAYPOINT_TOLERANCE_M:
+            last = self.index == len(self.waypoints) - 1
+            tol = FINAL_TOLERANCE_M if last else WAYPOINT_TOLERANCE_M
+            if math.hypot(wx - self.x, wy - self.y) > tol:
                 break
             self.index += 1
         if self.done:
@@ -82,7 +86,7 @@ class RouteFollower:
         err = wrap_scalar(math.atan2(wy - self.y, wx - self.x) - heading)
         w = max(-w_max, min(w_max, LOOKAHEAD_GAIN * err))
         v = self.speed_mps * max(0.0, math.cos(err))
-        v *= min(1.0, max(0.2, self.remaining_m() / SLOWDOWN_M))
+        v = min(v, math.sqrt(2.0 * LEADER_DECEL_MPS2 * self.remaining_m()))
         return (v, w)
 
     def integrate(self, v: float, heading: float, dt_s: float) -> None:

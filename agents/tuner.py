@@ -13,6 +13,7 @@ fitness goes stale. Gains live normalised in [0, 1]^9 and are scaled to `GainBou
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,9 +21,9 @@ import numpy as np
 from agents.bso import BsoConfig, BsoOs
 
 # Gain bounds [kp, ki, kd] for x, y, theta; ki and kd are per control step (incremental form).
-# Chosen around the best fixed set found offline (docs/comparison.md) with room on both sides.
+# Wide enough that the tuner's choices (docs/comparison.md) sit inside, not on, the bounds.
 DEFAULT_GAIN_LOWER = (0.0,) * 9
-DEFAULT_GAIN_UPPER = (2.0, 0.2, 2.0, 4.0, 0.2, 4.0, 4.0, 0.2, 4.0)
+DEFAULT_GAIN_UPPER = (3.0, 0.4, 2.0, 5.0, 0.4, 4.0, 5.0, 0.4, 4.0)
 
 
 @dataclass(frozen=True)
@@ -49,11 +50,12 @@ class TunerConfig:
     slope_k: float = 20.0  # logsig slope, scaled with T (T/10) so each cycle decays
     step_scale: float = 0.2  # xi in normalised-gain units
     horizon_steps: int = 20  # rollout length (2 s at dt = 0.1 s); 1 s is too short (method.md)
-    update_every: int = 2  # control steps per tuning update ...
-    candidates_per_update: int = 2  # ... each scoring this many candidates: one per step
+    update_every: int = 3  # control steps per tuning update ...
+    candidates_per_update: int = 3  # ... each scoring this many candidates: one per step
     theta_weight: float = 0.1  # weight of e_theta^2 against e_x^2 + e_y^2 (m^2 per rad^2)
     disturbance: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, m, rad
     disturbance_weight: float = 0.3
+    switch_margin: float = 0.1  # BSO's best replaces the gains in use when 10 % better
     bounds: GainBounds = field(default_factory=GainBounds)
 
     def bso_config(self) -> BsoConfig:
@@ -109,7 +111,7 @@ def rollout_cost(
     th = np.zeros(c)
     v = np.full(c, st.v_prev)
     w = np.full(c, st.w_prev)
-    cost = np.zeros(c)
+    hist = np.empty((horizon, 3, c))  # e(k+1) .. e(k+H)
     for j in range(horizon):
         U = A * E + B * E1 + C * E2
         v = np.minimum(np.maximum(v + U[0], 0.0), v_max)
@@ -118,13 +120,12 @@ def rollout_cost(
         th += w * dt_s
         h = np.exp(1j * th)
         err = (slot[j] - z) * h.conj()
-        E2, E1 = E1, E
-        E = np.empty((3, c))
+        E2, E1, E = E1, E, hist[j]
         E[0] = err.real
         E[1] = err.imag
         E[2] = slot_th[j] - th
-        cost += E[0] * E[0] + E[1] * E[1] + theta_weight * (E[2] * E[2])
-    return cost / horizon
+    sq = hist * hist
+    return (sq[:, 0] + sq[:, 1] + theta_weight * sq[:, 2]).mean(axis=0)
 
 
 class OnlineTuner:
@@ -137,6 +138,7 @@ class OnlineTuner:
         self.bso = BsoOs(cfg.bso_config(), np.zeros(9), np.ones(9), rng)
         self.started = False
         self.calls = 0
+        self.applied: np.ndarray | None = None  # normalised gains in use
         self.mean_f = float("nan")
 
     def _fitness(self, st: TrackState) -> callable:  # type: ignore[valid-type]
@@ -162,13 +164,24 @@ class OnlineTuner:
         self.calls += 1
         if self.started and (self.calls - 1) % self.cfg.update_every:
             return
-        evaluate = self._fitness(st)
+        base = self._fitness(st)
+        applied_f = [math.inf]
+
+        def evaluate(unit: np.ndarray) -> np.ndarray:
+            if self.applied is None:
+                return base(unit)
+            f = base(np.vstack([unit, self.applied[None, :]]))  # one batch with the applied set
+            applied_f[0] = float(f[-1])
+            return f[:-1]
+
         if not self.started:
             self.bso.initialize(evaluate)
             self.started = True
         else:
             self.bso.step(evaluate, reevaluate=True, candidates=self.cfg.candidates_per_update)
         self.mean_f = float(np.mean(self.bso.fit))
+        if self.bso.best_f < applied_f[0] * (1.0 - self.cfg.switch_margin):
+            self.applied = self.bso.best_x
 
     def restart(self) -> None:
         """The target changed: large steps again (eq. 18 restarted)."""
@@ -176,7 +189,9 @@ class OnlineTuner:
 
     @property
     def gains(self) -> np.ndarray:
-        return self.cfg.bounds.scale(self.bso.best_x)
+        """The gains in use: BSO's best, adopted once it beats them by `switch_margin`."""
+        assert self.applied is not None, "update() first"
+        return self.cfg.bounds.scale(self.applied)
 
     @property
     def best_f(self) -> float:

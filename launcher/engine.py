@@ -1,8 +1,10 @@
 """The in-process engine: world + N robots in one process, lockstep, deterministic.
 
 Messages take the same path they take on the network, minus the network: every inbox and
-outbox is encoded to msgpack bytes and decoded with the checked decoders of `wire`, so the
-robots see exactly the dicts a robot process would.
+outbox is encoded to msgpack bytes and decoded with the decoders of `wire`, so the robots see
+exactly the dicts a robot process would. Outboxes are fully checked; inboxes, which this
+process's own world just built from checked broadcasts, skip the per-entry checks (they are
+the identity on valid messages, which tests/test_wire.py shows).
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
     for k in range(cfg.steps):
         outs = {}
         for i, msg in world.inboxes().items():
-            inbox = decode_inbox(encode(msg), expect_to=i)
+            inbox = decode_inbox(encode(msg), expect_to=i, check_content=False)
             out = robots[i].step(inbox)
             outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
         err = log.record(k, world.poses, outs)

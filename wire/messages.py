@@ -29,7 +29,6 @@ MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all i
 MAX_ROBOTS = 4096
 MAX_ID = 65535
 ROLES = ("leader", "follower")
-BC_FIELDS = {"role", "heading", "side", "lh", "lseq", "hops", "target", "tdist", "prog", "lx", "ly", "formed"}
 TEL_FIELDS = {"e", "gains", "fbest", "fmean"}
 LIMIT_ABS = 1e9  # any float beyond this is nonsense for this world
 
@@ -60,56 +59,75 @@ def _unpack(data: bytes) -> dict[str, Any]:
 
 
 def _int(v: Any, name: str, lo: int, hi: int) -> int:
-    if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+    if type(v) is not int or not lo <= v <= hi:  # bool is not int here: type(), not isinstance
         raise WireError(f"{name} must be an int in [{lo}, {hi}]")
     return v
 
 
 def _float(v: Any, name: str, lo: float = -LIMIT_ABS, hi: float = LIMIT_ABS) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise WireError(f"{name} must be a number")
-    f = float(v)
-    if not math.isfinite(f) or not lo <= f <= hi:
-        raise WireError(f"{name} must be finite and in [{lo}, {hi}]")
-    return f
+    """A finite number in [lo, hi] (NaN fails the comparison, inf the finite bounds)."""
+    if type(v) is float:
+        if lo <= v <= hi:
+            return v
+    elif type(v) is int and lo <= v <= hi:
+        return float(v)
+    raise WireError(f"{name} must be a finite number in [{lo}, {hi}]")
 
 
 def _bool(v: Any, name: str) -> bool:
-    if not isinstance(v, bool):
+    if type(v) is not bool:
         raise WireError(f"{name} must be a bool")
     return v
 
 
-def _opt_float(v: Any, name: str) -> float | None:
-    return None if v is None else _float(v, name)
+def _opt_float(v: Any, name: str, lo: float = -LIMIT_ABS, hi: float = LIMIT_ABS) -> float | None:
+    return None if v is None else _float(v, name, lo, hi)
 
 
 def _floats(v: Any, name: str, n: int) -> list[float]:
-    if not isinstance(v, list) or len(v) != n:
+    if type(v) is not list or len(v) != n:
         raise WireError(f"{name} must be a list of {n} numbers")
     return [_float(x, name) for x in v]
 
 
+ANGLE_ABS = 4.0  # headings are wrapped to [-pi, pi); anything beyond +-4 rad is not one
+# Broadcast fields: (kind, lo, hi). Kinds: f float, of optional float, i int, b bool, r role.
+BC_SPEC: dict[str, tuple[str, float, float]] = {
+    "role": ("r", 0, 0),
+    "heading": ("f", -ANGLE_ABS, ANGLE_ABS),
+    "side": ("i", -1, 1),
+    "lh": ("of", -ANGLE_ABS, ANGLE_ABS),
+    "lseq": ("i", -1, 2**62),
+    "hops": ("i", -1, MAX_ROBOTS),
+    "target": ("i", -1, MAX_ID),
+    "tdist": ("f", -1.0, LIMIT_ABS),
+    "prog": ("f", 0.0, LIMIT_ABS),
+    "formed": ("b", 0, 0),
+    "lx": ("of", -LIMIT_ABS, LIMIT_ABS),
+    "ly": ("of", -LIMIT_ABS, LIMIT_ABS),
+}
+_BC_KEYS = frozenset(BC_SPEC)
+
+
 def check_broadcast(bc: Any) -> dict[str, Any]:
-    """Validate a broadcast map; returns a clean copy."""
-    if not isinstance(bc, dict) or set(bc) != BC_FIELDS:
+    """Validate a broadcast map in place (ints standing for floats become floats)."""
+    if type(bc) is not dict or bc.keys() != _BC_KEYS:
         raise WireError("broadcast has the wrong fields")
-    if bc["role"] not in ROLES:
-        raise WireError("broadcast role unknown")
-    return {
-        "role": bc["role"],
-        "heading": _float(bc["heading"], "heading", -4.0, 4.0),
-        "side": _int(bc["side"], "side", -1, 1),
-        "lh": None if bc["lh"] is None else _float(bc["lh"], "lh", -4.0, 4.0),
-        "lseq": _int(bc["lseq"], "lseq", -1, 2**62),
-        "hops": _int(bc["hops"], "hops", -1, MAX_ROBOTS),
-        "target": _int(bc["target"], "target", -1, MAX_ID),
-        "tdist": _float(bc["tdist"], "tdist", -1.0, LIMIT_ABS),
-        "prog": _float(bc["prog"], "prog", 0.0, LIMIT_ABS),
-        "formed": _bool(bc["formed"], "formed"),
-        "lx": _opt_float(bc["lx"], "lx"),
-        "ly": _opt_float(bc["ly"], "ly"),
-    }
+    for name, (kind, lo, hi) in BC_SPEC.items():
+        v = bc[name]
+        if kind == "f":
+            if type(v) is not float or not lo <= v <= hi:
+                bc[name] = _float(v, name, lo, hi)
+        elif kind == "i":
+            _int(v, name, int(lo), int(hi))
+        elif kind == "of":
+            if v is not None and (type(v) is not float or not lo <= v <= hi):
+                bc[name] = _float(v, name, lo, hi)
+        elif kind == "b":
+            _bool(v, name)
+        elif v not in ROLES:
+            raise WireError("broadcast role unknown")
+    return bc
 
 
 def _check_tel(tel: Any) -> dict[str, Any]:
@@ -153,8 +171,11 @@ def inbox_message(to: int, seq: int, tick: int, t: float, heading: float,
             "t": t, "heading": heading, "det": det, "bc": bc}
 
 
-def decode_inbox(data: bytes, expect_to: int | None = None) -> dict[str, Any]:
-    """Decode and check an inbox."""
+def decode_inbox(data: bytes, expect_to: int | None = None,
+                 check_content: bool = True) -> dict[str, Any]:
+    """Decode and check an inbox. check_content=False skips the per-detection and
+    per-broadcast checks: only for bytes the caller's own world just encoded (the in-process
+    engine), whose broadcasts `decode_outbox` already checked on their way in."""
     msg = _unpack(data)
     if msg.get("kind") != "in" or set(msg) != {"schema", "kind", "to", "seq", "tick", "t",
                                                  "heading", "det", "bc"}:
@@ -166,17 +187,20 @@ def decode_inbox(data: bytes, expect_to: int | None = None) -> dict[str, Any]:
     if not isinstance(det, list) or not isinstance(bcs, list) or len(det) > MAX_ROBOTS \
             or len(bcs) > MAX_ROBOTS:
         raise WireError("det and bc must be lists of at most MAX_ROBOTS")
-    clean_det = []
-    for d in det:
-        if not isinstance(d, list) or len(d) != 3:
+    for d in det if check_content else ():
+        if type(d) is not list or len(d) != 3:
             raise WireError("a detection is [id, range, bearing]")
-        clean_det.append([_int(d[0], "det id", 0, MAX_ID), _float(d[1], "range", 0.0),
-                          _float(d[2], "bearing", -4.0, 4.0)])
-    clean_bc = []
-    for b in bcs:
-        if not isinstance(b, list) or len(b) != 2:
+        j, r, b = d
+        if not (type(j) is int and 0 <= j <= MAX_ID and type(r) is float
+                and 0.0 <= r <= LIMIT_ABS and type(b) is float and -ANGLE_ABS <= b <= ANGLE_ABS):
+            d[:] = [_int(j, "det id", 0, MAX_ID), _float(r, "range", 0.0),
+                    _float(b, "bearing", -ANGLE_ABS, ANGLE_ABS)]
+    for e in bcs if check_content else ():
+        if type(e) is not list or len(e) != 2:
             raise WireError("a broadcast entry is [id, broadcast]")
-        clean_bc.append([_int(b[0], "bc id", 0, MAX_ID), check_broadcast(b[1])])
+        _int(e[0], "bc id", 0, MAX_ID)
+        check_broadcast(e[1])
+    clean_det, clean_bc = det, bcs
     return {
         "to": to,
         "seq": _int(msg["seq"], "seq", 0, 2**62),
