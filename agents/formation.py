@@ -28,8 +28,8 @@ from agents.geometry import LEFT, NO_SIDE, RIGHT
 AHEAD_MARGIN_M = 0.25  # < l_d cos(pi/4) = 0.71 m, the along-track spacing of the V
 KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
-JOIN_BEYOND_M = 1.5  # a joining robot aims this far beyond its wing's tail ...
-JOIN_OUTSIDE_M = 0.7  # ... and this far outside the wing line
+JOIN_BEYOND_M = 2.0  # a joining robot aims this far beyond its wing's tail ...
+JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
 CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
 
 
@@ -141,13 +141,14 @@ def wing_direction(leader_heading: float, side: int) -> float:
 def join_point(leader_offset: tuple[float, float], leader_heading: float, side: int,
                own_heading: float, neighbours: list[Seen]) -> tuple[float, float]:
     """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
-    wing's line, one spacing beyond the farthest formed robot of that wing it can sense,
-    and JOIN_OUTSIDE_M outside the line so it does not drive through the wing."""
+    wing's line, JOIN_BEYOND_M beyond the farthest robot of that wing it senses that is in
+    the wing (following someone), and JOIN_OUTSIDE_M outside the line, so waiting robots
+    neither crowd the free slot nor drive through the wing."""
     wd = wing_direction(leader_heading, side)
     ux, uy = math.cos(wd), math.sin(wd)
     tail = 0.0
     for s in neighbours:
-        if s.bc is None or s.bc.get("side") != side or not s.bc.get("formed"):
+        if s.bc is None or s.bc.get("side") != side or s.bc.get("target", -1) < 0:
             continue
         ox, oy = offset(s, own_heading)
         tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)

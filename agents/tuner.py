@@ -53,6 +53,7 @@ class TunerConfig:
     update_every: int = 3  # control steps per tuning update ...
     candidates_per_update: int = 3  # ... each scoring this many candidates: one per step
     theta_weight: float = 0.1  # weight of e_theta^2 against e_x^2 + e_y^2 (m^2 per rad^2)
+    velocity_weight: float = 0.5  # weight of |v_robot - v_slot|^2 (s^2): damps stop-and-go
     disturbance: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, m, rad
     disturbance_weight: float = 0.3
     switch_margin: float = 0.1  # BSO's best replaces the gains in use when 10 % better
@@ -88,6 +89,7 @@ def rollout_cost(
     horizon: int,
     theta_weight: float,
     offset: np.ndarray | None = None,
+    velocity_weight: float = 0.0,
 ) -> np.ndarray:
     """Mean tracking cost of `horizon` steps of eqs. (1) + (11)-(14) per gain row.
 
@@ -112,11 +114,17 @@ def rollout_cost(
     v = np.full(c, st.v_prev)
     w = np.full(c, st.w_prev)
     hist = np.empty((horizon, 3, c))  # e(k+1) .. e(k+H)
+    vel_err = np.zeros(c)  # sum of |robot velocity - slot velocity|^2
+    slot_v = st.slot_vel[0] + 1j * st.slot_vel[1]
     for j in range(horizon):
         U = A * E + B * E1 + C * E2
         v = np.minimum(np.maximum(v + U[0], 0.0), v_max)
         w = np.minimum(np.maximum(w + U[1] + U[2], -w_max), w_max)
-        z += (v * dt_s) * h
+        step = v * h
+        z += step * dt_s
+        if velocity_weight:
+            dv = step - slot_v
+            vel_err += dv.real * dv.real + dv.imag * dv.imag
         th += w * dt_s
         h = np.exp(1j * th)
         err = (slot[j] - z) * h.conj()
@@ -125,7 +133,8 @@ def rollout_cost(
         E[1] = err.imag
         E[2] = slot_th[j] - th
     sq = hist * hist
-    return (sq[:, 0] + sq[:, 1] + theta_weight * sq[:, 2]).mean(axis=0)
+    cost = (sq[:, 0] + sq[:, 1] + theta_weight * sq[:, 2]).mean(axis=0)
+    return cost + (velocity_weight / horizon) * vel_err if velocity_weight else cost
 
 
 class OnlineTuner:
@@ -149,12 +158,13 @@ class OnlineTuner:
             g = cfg.bounds.scale(unit)
             if cfg.disturbance_weight == 0.0:
                 return rollout_cost(g, st, self.dt_s, self.v_max, self.w_max,
-                                    cfg.horizon_steps, cfg.theta_weight)
+                                    cfg.horizon_steps, cfg.theta_weight, None,
+                                    cfg.velocity_weight)
             both = np.vstack([g, g])
             off = np.zeros((2 * m, 3))
             off[m:] = cfg.disturbance
             cost = rollout_cost(both, st, self.dt_s, self.v_max, self.w_max,
-                                cfg.horizon_steps, cfg.theta_weight, off)
+                                cfg.horizon_steps, cfg.theta_weight, off, cfg.velocity_weight)
             return cost[:m] + cfg.disturbance_weight * cost[m:]
 
         return evaluate
