@@ -30,6 +30,8 @@ KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ah
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
 JOIN_BEYOND_M = 2.0  # a joining robot aims this far beyond its wing's tail ...
 JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
+WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other
+BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
 CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
 
 
@@ -154,8 +156,44 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
         tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)
     reach = tail + JOIN_BEYOND_M
     out = wd - side * math.pi / 2.0  # perpendicular to the wing, away from the V's inside
-    return (leader_offset[0] + reach * ux + JOIN_OUTSIDE_M * math.cos(out),
-            leader_offset[1] + reach * uy + JOIN_OUTSIDE_M * math.sin(out))
+    jx = leader_offset[0] + reach * ux + JOIN_OUTSIDE_M * math.cos(out)
+    jy = leader_offset[1] + reach * uy + JOIN_OUTSIDE_M * math.sin(out)
+    return _around_leader(leader_offset, leader_heading, side, (jx, jy))
+
+
+def waiting_repulsion(neighbours: list[Seen], own_heading: float) -> tuple[float, float]:
+    """Push (compass frame, m) away from nearby robots that also wait to join (target -1):
+    waiting robots spread around their join point instead of piling up in a knot that
+    anti-collision can no longer untie."""
+    px = py = 0.0
+    for s in neighbours:
+        if s.bc is None or s.bc.get("target", -1) >= 0 or s.range_m >= WAIT_SPACING_M \
+                or s.role == "leader":
+            continue
+        ox, oy = offset(s, own_heading)
+        k = (WAIT_SPACING_M - s.range_m) / max(s.range_m, 1e-6)
+        px -= k * ox
+        py -= k * oy
+    return (px, py)
+
+
+def _around_leader(leader: tuple[float, float], leader_heading: float, side: int,
+                   goal: tuple[float, float]) -> tuple[float, float]:
+    """A robot ahead of the leader whose straight way to `goal` passes close to the leader
+    first heads for a point beside the leader on its own wing's side: robots coming from
+    the front would otherwise block the leader's way (and the leader, which keeps d_s from
+    them, would stop)."""
+    hx, hy = math.cos(leader_heading), math.sin(leader_heading)
+    if -leader[0] * hx - leader[1] * hy < -BESIDE_LEADER_M:  # I am behind the leader
+        return goal
+    gx, gy = goal
+    seg = gx * gx + gy * gy
+    t = 0.0 if seg == 0.0 else max(0.0, min(1.0, (leader[0] * gx + leader[1] * gy) / seg))
+    if math.hypot(leader[0] - t * gx, leader[1] - t * gy) > BESIDE_LEADER_M:
+        return goal
+    lat = leader_heading + side * math.pi / 2.0  # the wing side of the leader (right: -pi/2)
+    return (leader[0] + BESIDE_LEADER_M * math.cos(lat) + BESIDE_LEADER_M * math.cos(lat),
+            leader[1] + BESIDE_LEADER_M * math.sin(lat) + BESIDE_LEADER_M * math.sin(lat))
 
 
 def flock_reference(neighbours: list[Seen], own_heading: float) -> tuple[float, float, float] | None:

@@ -295,6 +295,8 @@ class Robot:
             return (0.0, 0.0)
         px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
                                       seen or [])
+        rx, ry = formation.waiting_repulsion(seen or [], heading)
+        px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         speed = self.cfg.v_max_mps * min(1.0, math.hypot(px, py))
