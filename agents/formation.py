@@ -30,7 +30,8 @@ KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ah
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
 JOIN_BEYOND_M = 2.0  # a joining robot aims this far beyond its wing's tail ...
 JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
-WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other
+WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
+WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
 CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
 
@@ -162,16 +163,19 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
 
 
 def waiting_repulsion(neighbours: list[Seen], own_heading: float) -> tuple[float, float]:
-    """Push (compass frame, m) away from nearby robots that also wait to join (target -1):
-    waiting robots spread around their join point instead of piling up in a knot that
-    anti-collision can no longer untie."""
+    """Push (compass frame, m) away from nearby robots that also wait to join (target -1),
+    and from robots already in the wing closer than WING_CLEARANCE_M: waiting robots spread
+    around their join point instead of piling up in a knot that anti-collision can no longer
+    untie, and keep clear of the wing they wait for."""
     px = py = 0.0
     for s in neighbours:
-        if s.bc is None or s.bc.get("target", -1) >= 0 or s.range_m >= WAIT_SPACING_M \
-                or s.role == "leader":
+        if s.bc is None or s.role == "leader":
+            continue
+        spacing = WAIT_SPACING_M if s.bc.get("target", -1) < 0 else WING_CLEARANCE_M
+        if s.range_m >= spacing:
             continue
         ox, oy = offset(s, own_heading)
-        k = (WAIT_SPACING_M - s.range_m) / max(s.range_m, 1e-6)
+        k = (spacing - s.range_m) / max(s.range_m, 1e-6)
         px -= k * ox
         py -= k * oy
     return (px, py)

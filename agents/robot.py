@@ -33,8 +33,8 @@ SLOT_STILL_MPS = 0.05  # ... the robot cannot back up (v >= 0), so it circles ba
 STILL_TICKS = 30  # ... for 3 s in a row (a slot pausing for a jam is not a stopped swarm)
 REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slot
 REAPPROACH_DONE_M = 0.15
-FORMED_IN_M = 0.25  # tracking error below which a robot counts as in formation ...
-FORMED_OUT_M = 0.6  # ... and above which it no longer does (hysteresis)
+FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
+FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
 LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
