@@ -1,0 +1,69 @@
+"""Role cascade and target choice (pure), and the V validity checker."""
+
+import math
+
+from agents.formation import Seen, select_target, side_from_leader
+from agents.geometry import LEFT, RIGHT
+from world.metrics import convergence_step, v_problems
+
+NORTH = math.pi / 2
+
+
+def bc(side: int, target: int = -1, tdist: float = -1.0, role: str = "follower",
+       formed: bool = True) -> dict:  # type: ignore[type-arg]
+    return {"role": role, "heading": NORTH, "side": side, "lh": NORTH, "lseq": 1, "hops": 1,
+            "target": target, "tdist": tdist, "prog": 0.0, "formed": formed, "lx": 0.0,
+            "ly": 0.0}
+
+
+def seen_at(i: int, dx: float, dy: float, b: dict, heading: float = NORTH) -> Seen:  # type: ignore[type-arg]
+    return Seen(i, math.hypot(dx, dy), math.atan2(dy, dx) - heading, b)
+
+
+def test_side_from_leader() -> None:
+    # I sit east of a leader heading north: I am on its right
+    lead = seen_at(0, -2.0, 1.0, bc(0, role="leader"))
+    assert side_from_leader(lead, NORTH, NORTH) == RIGHT
+    lead = seen_at(0, 2.0, 1.0, bc(0, role="leader"))
+    assert side_from_leader(lead, NORTH, NORTH) == LEFT
+
+
+def test_follows_closest_free_robot_ahead() -> None:
+    leader = seen_at(0, -1.4, 1.4, bc(0, role="leader"))
+    mate = seen_at(1, -0.7, 0.7, bc(RIGHT, target=0, tdist=1.0))
+    behind = seen_at(2, 0.7, -0.7, bc(RIGHT))
+    t = select_target(5, RIGHT, NORTH, NORTH, [leader, mate, behind], None)
+    assert t is not None and t.id == 1  # the leader is taken by robot 1, who is closer
+
+
+def test_other_wing_never_followed() -> None:
+    other = seen_at(1, -0.7, 0.7, bc(LEFT))
+    assert select_target(5, RIGHT, NORTH, NORTH, [other], None) is None
+
+
+def test_unformed_robot_not_a_new_target() -> None:
+    mate = seen_at(1, -0.7, 0.7, bc(RIGHT, target=0, formed=False))
+    assert select_target(5, RIGHT, NORTH, NORTH, [mate], None) is None
+    t = select_target(5, RIGHT, NORTH, NORTH, [mate], 1)  # but an incumbent keeps it
+    assert t is not None and t.id == 1
+
+
+def test_closer_claimant_wins() -> None:
+    mate = seen_at(1, -0.7, 0.7, bc(RIGHT, target=0, tdist=1.0))
+    rival = seen_at(2, 0.1, -0.1, bc(RIGHT, target=1, tdist=0.5))  # closer to 1 than I am
+    assert select_target(5, RIGHT, NORTH, NORTH, [mate, rival], 1) is None
+
+
+def test_v_problems() -> None:
+    sides = {1: RIGHT, 2: RIGHT, 3: LEFT, 4: RIGHT}
+    assert v_problems(0, {1: 0, 2: 1, 3: 0, 4: 2}, sides) == []
+    assert any("two followers" in p for p in v_problems(0, {1: 0, 2: 1, 3: 0, 4: 1}, sides))
+    assert any("nobody" in p for p in v_problems(0, {1: 0, 2: None, 3: 0, 4: 2}, sides))
+    assert any("cycle" in p for p in v_problems(0, {1: 2, 2: 1, 3: 0, 4: 2}, sides))
+    assert any("another wing" in p for p in v_problems(0, {1: 0, 2: 1, 3: 1, 4: 2}, sides))
+
+
+def test_convergence_step() -> None:
+    assert convergence_step([1.0, 0.5, 0.05, 0.2, 0.05, 0.04]) == 4
+    assert convergence_step([0.05, float("nan"), 0.05]) == 2
+    assert convergence_step([1.0, 0.5]) is None

@@ -1,0 +1,43 @@
+"""Range-and-bearing sensing and initial placement."""
+
+import math
+
+import numpy as np
+import pytest
+
+from world.placement import place
+from world.sensing import SensorConfig, detections, is_connected, min_separation
+
+
+def test_range_and_bearing_by_hand() -> None:
+    poses = np.array([[0.0, 0.0, math.pi / 2], [3.0, 0.0, 0.0], [0.0, 11.0, 0.0]])
+    det = detections(poses, [0, 1, 2], SensorConfig())
+    assert [d[0] for d in det[0]] == [1]  # robot 2 is 11 m away: out of range
+    _, r, b = det[0][0]
+    assert math.isclose(r, 3.0) and math.isclose(b, -math.pi / 2)  # to the right
+    assert [d[0] for d in det[1]] == [0]
+
+
+def test_field_of_view_limit() -> None:
+    poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    det = detections(poses, [0, 1, 2], SensorConfig(fov_rad=math.pi / 2))
+    assert [d[0] for d in det[0]] == [1]  # the robot behind is outside a 90-degree cone
+
+
+def test_noise_is_seeded() -> None:
+    poses = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    cfg = SensorConfig(range_noise_m=0.1, bearing_noise_rad=0.05)
+    a = detections(poses, [0, 1], cfg, np.random.default_rng(5))
+    b = detections(poses, [0, 1], cfg, np.random.default_rng(5))
+    assert a == b and a[0][0][1] != math.sqrt(2)
+    with pytest.raises(ValueError):
+        detections(poses, [0, 1], cfg, None)
+
+
+@pytest.mark.parametrize("n", [1, 5, 11, 51])
+def test_placement(n: int) -> None:
+    poses = place(n, np.random.default_rng(n))
+    assert np.allclose(poses[0, :2], [(n - 1) / 2, (n - 1) / 2])
+    assert min_separation(poses) >= 1.0
+    assert is_connected(poses, 10.0)
+    assert np.all(poses[1:, :2] >= 0) and np.all(poses[1:, :2] <= 30)

@@ -1,0 +1,68 @@
+"""End to end in one process: the figures the paper's method must reach, determinism, CLI."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from agents.robot import Robot, RobotConfig
+from launcher.engine import RunConfig, run_inprocess
+
+
+def simulate(tmp: Path, *args: str) -> dict:  # type: ignore[type-arg]
+    cmd = [sys.executable, "-m", "launcher.cli", "simulate", "--out", str(tmp), "--quiet", *args]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return json.loads((tmp / "summary.json").read_text())
+
+
+def test_n11_straight_reaches_the_paper_figures(tmp_path: Path) -> None:
+    s = simulate(tmp_path / "a", "--n", "11", "--steps", "1000", "--seed", "1")
+    assert s["mode"] == "inprocess" and s["n_robots"] == 11 and s["dt_s"] == 0.1
+    assert s["mean_error_m"] <= 0.05
+    assert s["min_separation_m"] >= 0.5
+    assert s["valid_v"], s["v_problems"]
+    assert s["convergence_step"] is not None
+    assert s["leader_id_initial"] == s["leader_id_final"] == 0
+    assert set(s["final_poses"]) == {str(i) for i in range(11)}
+    assert (tmp_path / "a" / "robots.csv").stat().st_size > 0
+
+
+def test_same_seed_same_summary(tmp_path: Path) -> None:
+    a = run_inprocess(RunConfig(7, 300, 3), tmp_path / "a")
+    b = run_inprocess(RunConfig(7, 300, 3), tmp_path / "b")
+    a.pop("timing"), b.pop("timing")
+    assert a == b
+    assert (tmp_path / "a" / "robots.csv").read_bytes() == (tmp_path / "b" / "robots.csv").read_bytes()
+    c = run_inprocess(RunConfig(7, 300, 4), None)
+    assert c["final_poses"] != a["final_poses"]
+
+
+@pytest.mark.slow
+def test_uturn_converges(tmp_path: Path) -> None:
+    s = simulate(tmp_path, "--n", "11", "--steps", "2500", "--seed", "1", "--route", "uturn")
+    assert s["valid_v"] and s["convergence_step"] is not None
+    assert s["mean_error_m"] <= 0.05 and s["min_separation_m"] >= 0.5
+
+
+def test_robot_stream_depends_on_seed_and_id_only() -> None:
+    a = Robot(3, RobotConfig(), 9, leader=False).rng.random(4).tolist()
+    b = Robot(3, RobotConfig(), 9, leader=False).rng.random(4).tolist()
+    c = Robot(4, RobotConfig(), 9, leader=False).rng.random(4).tolist()
+    assert a == b and a != c
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--n", "0"], "--n must be in [1, 1000]"),
+    (["--steps", "-1"], "--steps must be >= 1"),
+    (["--route", "zigzag"], "invalid choice: 'zigzag'"),
+    (["--seed", "x"], "--seed must be an integer"),
+    (["--bogus"], "unrecognized arguments"),
+])
+def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "simulate", *args],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], p.stderr

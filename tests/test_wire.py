@@ -1,0 +1,98 @@
+"""Wire format: round trips, and hostile bytes are rejected with WireError only."""
+
+import math
+
+import msgpack
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from wire.messages import (
+    MAX_MESSAGE_BYTES,
+    WireError,
+    decode_inbox,
+    decode_outbox,
+    encode,
+    inbox_message,
+    outbox_message,
+)
+
+
+def bcast(**over):  # type: ignore[no-untyped-def]
+    bc = {"role": "follower", "heading": 0.5, "side": 1, "lh": 1.2, "lseq": 10, "hops": 2,
+          "target": 3, "tdist": 1.1, "prog": 2.0, "formed": True, "lx": 1.0, "ly": -2.0}
+    bc.update(over)
+    return bc
+
+
+def outbox(**over):  # type: ignore[no-untyped-def]
+    out = {"id": 4, "seq": 7, "tick": 6, "cmd": [0.2, -0.1], "bc": bcast(),
+           "tel": {"e": [0.1, 0.0, 0.0], "gains": [0.0] * 9, "fbest": 0.1, "fmean": 0.2}}
+    out.update(over)
+    return outbox_message(out)
+
+
+def inbox() -> dict:  # type: ignore[type-arg]
+    return inbox_message(4, 6, 6, 0.6, 0.3, [[1, 2.0, 0.5]], [[1, bcast()]])
+
+
+def test_round_trips_are_identity() -> None:
+    msg = outbox()
+    dec = decode_outbox(encode(msg), expect_id=4)
+    assert {"schema": 1, "kind": "out", **dec} == msg
+    dec_in = decode_inbox(encode(inbox()), expect_to=4)
+    assert {"schema": 1, "kind": "in", **dec_in} == inbox()
+    assert decode_inbox(encode(inbox()), check_content=False) == dec_in
+
+
+@pytest.mark.parametrize("bad", [
+    b"\xc1garbage",
+    encode({**outbox(), "schema": 2}),
+    encode(outbox(cmd=[math.nan, 0.0])),
+    encode(outbox(cmd=[math.inf, 0.0])),
+    encode(outbox(cmd=[True, 0.0])),
+    encode(outbox(bc=bcast(side=2))),
+    encode(outbox(bc=bcast(role="king"))),
+    encode(outbox(bc=bcast(heading="north"))),
+    encode(outbox(bc={**bcast(), "extra": 1})),
+    encode(outbox(id=-1)),
+    encode([1, 2, 3]),
+    b"\x92" * 5000,  # deep nesting
+])
+def test_rejected(bad: bytes) -> None:
+    with pytest.raises(WireError):
+        decode_outbox(bad)
+
+
+def test_other_robots_id_rejected() -> None:
+    with pytest.raises(WireError, match="key of robot 5"):
+        decode_outbox(encode(outbox()), expect_id=5)
+
+
+def test_oversized_rejected_before_parsing() -> None:
+    with pytest.raises(WireError, match="exceeds"):
+        decode_outbox(b"\x00" * (MAX_MESSAGE_BYTES + 1))
+
+
+def test_integer_map_keys_rejected() -> None:
+    with pytest.raises(WireError):
+        decode_outbox(msgpack.packb({1: 2}))
+
+
+@given(st.binary(max_size=600))
+def test_random_bytes_never_crash(data: bytes) -> None:
+    for dec in (decode_outbox, decode_inbox):
+        try:
+            dec(data)
+        except WireError:
+            pass
+
+
+@given(st.integers(0, 300), st.integers(0, 255))
+def test_bit_flips_never_crash(pos: int, val: int) -> None:
+    data = bytearray(encode(outbox()))
+    data[pos % len(data)] ^= val
+    try:
+        decode_outbox(bytes(data))
+    except WireError:
+        pass
