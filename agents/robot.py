@@ -70,6 +70,14 @@ class RobotConfig:
             raise ValueError("leader speed must be in (0, v_max]")
 
 
+def make_config(route: str = "straight", behaviour: str = "formation",
+                tuning: str = "bso") -> RobotConfig:
+    """The robot configuration of a run, from the options every engine shares."""
+    from agents.route import named_route
+
+    return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning)
+
+
 class SlotVelocityEstimator:
     """Slot velocity in the follower frame from two successive relative positions and the
     robot's own motion in between (odometry), plus the slot's turn rate; EMA-filtered."""

@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
-from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig
-from agents.route import ROUTE_NAMES, named_route
+from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
+from agents.route import ROUTE_NAMES
 from launcher.engine import RunConfig, run_inprocess
 from launcher.progress import Progress
 
@@ -60,8 +59,7 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
 
 
 def robot_config(args: argparse.Namespace) -> RobotConfig:
-    return replace(RobotConfig(), route=named_route(args.route), behaviour=args.behaviour,
-                   tuning=args.tuning)
+    return make_config(args.route, args.behaviour, args.tuning)
 
 
 def _out_dir(args: argparse.Namespace, command: str) -> Path:
@@ -84,6 +82,91 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive_float(name: str):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (v > 0 and v < 1e6):
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
+        return v
+    return parse
+
+
+def cmd_spawn(args: argparse.Namespace) -> int:
+    from launcher.spawn import SpawnConfig, spawn
+
+    out = _out_dir(args, "spawn")
+    return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
+                             route=args.route, behaviour=args.behaviour, tuning=args.tuning,
+                             rate_hz=args.rate, quiet=args.quiet))
+
+
+def _ids(text: str) -> list[int]:
+    """'0-10,12' -> [0..10, 12]."""
+    out: list[int] = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            lo, hi = int(a), int(b or a)
+            if lo < 0 or hi < lo:
+                raise ValueError
+            out.extend(range(lo, hi + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--ids must look like 0-10,12, got {text!r}") from None
+    return out
+
+
+def _bus_args(args: argparse.Namespace) -> list[str]:
+    if args.zenoh_config is not None:
+        return ["--zenoh-config", str(args.zenoh_config)]
+    return ["--connect", args.connect]
+
+
+def cmd_world(args: argparse.Namespace) -> int:
+    from world import node
+
+    argv = ["--run", args.run, *_bus_args(args), "--n", str(args.n), "--steps",
+            str(args.steps), "--seed", str(args.seed), "--route", args.route, "--behaviour",
+            args.behaviour, "--tuning", args.tuning, "--out", str(_out_dir(args, "world")),
+            "--ready-timeout", str(args.ready_timeout)]
+    if args.rate is not None:
+        argv += ["--rate", str(args.rate)]
+    return node.main(argv)
+
+
+def cmd_robots(args: argparse.Namespace) -> int:
+    """Start the given robot ids as child processes here and wait for them."""
+    import os
+    import subprocess
+
+    procs = []
+    for i in args.ids:
+        argv = [sys.executable, "-m", "agents.node", "--id", str(i), "--run", args.run,
+                *_bus_args(args), "--seed", str(args.seed), "--route", args.route,
+                "--behaviour", args.behaviour, "--tuning", args.tuning,
+                "--parent-pid", str(os.getpid())]
+        procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
+    try:
+        codes = [p.wait() for p in procs]
+    except KeyboardInterrupt:
+        for p in procs:
+            p.terminate()
+        codes = [p.wait() for p in procs]
+    bad = [(i, c) for i, c in zip(args.ids, codes, strict=True) if c != 0]
+    for i, c in bad:
+        print(f"launcher: robot {i} ended with {c}", file=sys.stderr)
+    return 1 if bad else 0
+
+
+def _add_bus_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--run", required=True, help="run id shared by the world and its robots")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--connect", help="Zenoh router endpoint, e.g. tcp/10.0.0.5:7447")
+    g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="launcher", description="bso-swarm: BSO-tuned V formation "
                            "of unicycle robots, in one process or one process per robot")
@@ -91,6 +174,26 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="world and all robots in one process (deterministic)")
     _add_run_options(sim, default_n=11, default_steps=1000)
     sim.set_defaults(func=cmd_simulate)
+    sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
+    _add_run_options(sp, default_n=21, default_steps=600)
+    sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
+                    help="real-time mode: ticks per second on the wall clock (default: "
+                    "lockstep)")
+    sp.set_defaults(func=cmd_spawn)
+    wo = sub.add_parser("world", help="the world process alone, connected to a router")
+    _add_run_options(wo, default_n=21, default_steps=600)
+    _add_bus_options(wo)
+    wo.add_argument("--rate", type=_positive_float("--rate"), default=None)
+    wo.add_argument("--ready-timeout", type=_positive_float("--ready-timeout"), default=60.0)
+    wo.set_defaults(func=cmd_world)
+    ro = sub.add_parser("robots", help="a group of robot processes, connected to a router")
+    ro.add_argument("--ids", type=_ids, required=True, help="robot ids, e.g. 0-10,12")
+    ro.add_argument("--seed", type=_positive_int("--seed", 0), default=1)
+    ro.add_argument("--route", choices=ROUTE_NAMES, default="straight")
+    ro.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
+    ro.add_argument("--tuning", choices=TUNINGS, default="bso")
+    _add_bus_options(ro)
+    ro.set_defaults(func=cmd_robots)
     return parser
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.robot import Robot, RobotConfig
-from launcher.runlog import RunLog, write_summary
+from world.runlog import RunLog, write_summary
 from wire.messages import decode_inbox, decode_outbox, encode, outbox_message
 from world.world import World, WorldConfig
 

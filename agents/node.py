@@ -1,0 +1,134 @@
+"""The robot process: one `Robot` behind its own Zenoh session.
+
+It subscribes to its own inbox key only, answers each tick's inbox with one outbox, holds a
+liveliness token while it runs, and ends on SIGTERM/SIGINT, on the world's "done" status, or
+after `--idle-timeout` seconds without an inbox. A malformed inbox is counted and dropped.
+
+    python -m agents.node --id 3 --run RUN --connect tcp/127.0.0.1:7447 --n 11 --seed 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from agents.robot import BEHAVIOURS, TUNINGS, Robot, make_config
+from agents.route import ROUTE_NAMES
+from wire import keys
+from wire.messages import WireError, decode_inbox, encode, outbox_message
+from wire.proc import die_with_parent, stop_event
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    robot_id: int
+    run: str
+    connect: str | None
+    zenoh_config: Path | None
+    seed: int
+    leader_id: int
+    route: str
+    behaviour: str
+    tuning: str
+    idle_timeout_s: float
+    parent_pid: int | None
+
+
+def parse(argv: list[str] | None) -> NodeConfig:
+    p = argparse.ArgumentParser(prog="agents.node")
+    p.add_argument("--id", type=int, required=True)
+    p.add_argument("--run", required=True)
+    p.add_argument("--connect", default=None, help="router endpoint, tcp/HOST:PORT")
+    p.add_argument("--zenoh-config", type=Path, default=None)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--leader-id", type=int, default=0)
+    p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
+    p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
+    p.add_argument("--tuning", choices=TUNINGS, default="bso")
+    p.add_argument("--idle-timeout", type=float, default=60.0)
+    p.add_argument("--parent-pid", type=int, default=None)
+    a = p.parse_args(argv)
+    if (a.connect is None) == (a.zenoh_config is None):
+        p.error("give exactly one of --connect and --zenoh-config")
+    return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
+                      a.leader_id, a.route, a.behaviour, a.tuning, a.idle_timeout,
+                      a.parent_pid)
+
+
+def run(cfg: NodeConfig) -> int:
+    import zenoh
+
+    from wire.zsession import client_config, open_session
+
+    die_with_parent(cfg.parent_pid)
+    stop = stop_event()
+    robot = Robot(cfg.robot_id, make_config(cfg.route, cfg.behaviour, cfg.tuning), cfg.seed,
+                  leader=cfg.robot_id == cfg.leader_id)
+    inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+    session = open_session(client_config(cfg.connect, cfg.zenoh_config))
+    pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
+                                    congestion_control=zenoh.CongestionControl.BLOCK,
+                                    express=True)
+    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id),
+                                     lambda s: inbox_q.put(s.payload.to_bytes()))
+
+    def on_status(sample: zenoh.Sample) -> None:
+        if sample.payload.to_bytes().startswith(b'{"event": "done"'):
+            stop.set()
+            inbox_q.put(None)
+
+    status = session.declare_subscriber(keys.world_status(cfg.run), on_status)
+    token = session.liveliness().declare_token(keys.alive_robot(cfg.run, cfg.robot_id))
+    invalid = stale = 0
+    last_tick = -1
+    last_rx = time.monotonic()
+    try:
+        while not stop.is_set():
+            try:
+                data = inbox_q.get(timeout=0.2)
+            except queue.Empty:
+                if time.monotonic() - last_rx > cfg.idle_timeout_s:
+                    print(f"robot {cfg.robot_id}: no inbox for {cfg.idle_timeout_s} s, "
+                          "leaving", file=sys.stderr)
+                    return 3
+                continue
+            if data is None:
+                break
+            last_rx = time.monotonic()
+            try:
+                inbox = decode_inbox(data, expect_to=cfg.robot_id)
+            except WireError as exc:
+                invalid += 1
+                if invalid <= 5:
+                    print(f"robot {cfg.robot_id}: dropped an inbox: {exc}", file=sys.stderr)
+                continue
+            if inbox["tick"] <= last_tick:
+                stale += 1
+                continue
+            last_tick = inbox["tick"]
+            pub.put(encode(outbox_message(robot.step(inbox))))
+    finally:
+        for obj in (token, status, sub, pub):
+            try:
+                obj.undeclare()
+            except Exception:  # noqa: BLE001 - already gone with the session
+                pass
+        session.close()
+    if invalid or stale:
+        print(f"robot {cfg.robot_id}: {invalid} invalid and {stale} stale inboxes dropped",
+              file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(parse(argv))
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONUNBUFFERED", "1")
+    raise SystemExit(main())

@@ -1,0 +1,68 @@
+"""The Zenoh key space of a run (docs/protocol.md). Every key of run R starts with bso/R/.
+
+    bso/R/robot/<id>/in      world -> robot <id>: its inbox (the only key a robot subscribes)
+    bso/R/robot/<id>/out     robot <id> -> world: its outbox
+    bso/R/world/tick         world -> observers: ground truth of the tick (poses, who got what)
+    bso/R/world/status       world -> launcher: progress and the final summary
+    bso/R/alive/robot/<id>   liveliness token of robot process <id>
+    bso/R/alive/world        liveliness token of the world process
+"""
+
+from __future__ import annotations
+
+import re
+
+PREFIX = "bso"
+RUN_ID_RE = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+
+def check_run_id(run: str) -> str:
+    if not RUN_ID_RE.match(run):
+        raise ValueError(f"run id must match {RUN_ID_RE.pattern}, got {run!r}")
+    return run
+
+
+def robot_in(run: str, rid: int) -> str:
+    return f"{PREFIX}/{run}/robot/{rid}/in"
+
+
+def robot_out(run: str, rid: int) -> str:
+    return f"{PREFIX}/{run}/robot/{rid}/out"
+
+
+def all_robot_out(run: str) -> str:
+    return f"{PREFIX}/{run}/robot/*/out"
+
+
+def all_robot_in(run: str) -> str:
+    return f"{PREFIX}/{run}/robot/*/in"
+
+
+def world_tick(run: str) -> str:
+    return f"{PREFIX}/{run}/world/tick"
+
+
+def world_status(run: str) -> str:
+    return f"{PREFIX}/{run}/world/status"
+
+
+def alive_robot(run: str, rid: int) -> str:
+    return f"{PREFIX}/{run}/alive/robot/{rid}"
+
+
+def all_alive_robots(run: str) -> str:
+    return f"{PREFIX}/{run}/alive/robot/*"
+
+
+def alive_world(run: str) -> str:
+    return f"{PREFIX}/{run}/alive/world"
+
+
+def robot_id_of(key: str) -> int | None:
+    """The <id> of bso/R/robot/<id>/... or bso/R/alive/robot/<id>; None if not a robot key."""
+    parts = key.split("/")
+    try:
+        i = parts.index("robot")
+        return int(parts[i + 1])
+    except (ValueError, IndexError):
+        return None

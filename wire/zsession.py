@@ -1,0 +1,67 @@
+"""Opening Zenoh sessions the way every bso-swarm process does (the only zenoh config code).
+
+Scouting (multicast and gossip) is always off, so two runs on one machine never meet and a
+client only ever talks to the endpoint it was given. Shared memory is off so the receive-size
+limit applies to every message.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+RX_MAX_MESSAGE_BYTES = 1 << 20  # zenoh link limit (our own decoder enforces 256 KiB)
+LEASE_MS = 2000  # liveliness of a stopped (SIGSTOP) process expires after ~2 s
+
+
+def _common(cfg: Any) -> None:
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/gossip/enabled", "false")
+    cfg.insert_json5("transport/shared_memory/enabled", "false")
+    cfg.insert_json5("transport/link/rx/max_message_size", str(RX_MAX_MESSAGE_BYTES))
+    cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+
+
+def router_config(host: str = "127.0.0.1", port: int = 0) -> Any:
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"router"')
+    cfg.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:{port}"]))
+    cfg.insert_json5("connect/endpoints", "[]")
+    cfg.insert_json5("adminspace/enabled", "true")  # to read back the port bound
+    _common(cfg)
+    return cfg
+
+
+def client_config(connect: str | None = None, config_file: Path | None = None) -> Any:
+    """Client mode towards `connect` (tcp/HOST:PORT), or a user's Zenoh config file."""
+    import zenoh
+
+    if config_file is not None:
+        cfg = zenoh.Config.from_file(str(config_file))
+    else:
+        cfg = zenoh.Config()
+        cfg.insert_json5("mode", '"client"')
+        cfg.insert_json5("connect/endpoints", json.dumps([connect]))
+        cfg.insert_json5("listen/endpoints", "[]")
+    _common(cfg)
+    return cfg
+
+
+def bound_endpoint(session: Any) -> str:
+    """The tcp endpoint a router session listens on (port 0 resolved), via its admin space."""
+    for reply in session.get(f"@/{session.info.zid()}/router", timeout=2.0):
+        if reply.ok is not None:
+            locs = json.loads(reply.ok.payload.to_bytes())["locators"]
+            for loc in locs:
+                if loc.startswith("tcp/"):
+                    return str(loc)
+    raise RuntimeError("the router reports no tcp endpoint")
+
+
+def open_session(cfg: Any) -> Any:
+    import zenoh
+
+    return zenoh.open(cfg)

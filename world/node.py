@@ -1,0 +1,273 @@
+"""The world process: ground truth behind a Zenoh session, lockstep or real-time.
+
+Each tick it publishes to every live robot its own inbox (its detections and the broadcasts
+of exactly the robots it senses), collects one outbox per robot, integrates, scores ground
+truth (RunLog) and publishes the tick's truth for observers and recorders. Liveliness tokens
+tell it which robot processes exist. Malformed, foreign or spoofed outboxes are counted and
+dropped (an outbox is accepted only on the key of the robot it names).
+
+    python -m world.node --run RUN --connect tcp/127.0.0.1:7447 --n 11 --steps 1000 --out DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from agents.robot import BEHAVIOURS, TUNINGS, make_config
+from agents.route import ROUTE_NAMES
+from world.runlog import RunLog, write_summary
+from wire import keys
+from wire.messages import WireError, decode_outbox, encode
+from wire.proc import die_with_parent, stop_event
+from world.world import World, WorldConfig
+
+LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
+STATUS_EVERY_TICKS = 10
+
+
+@dataclass(frozen=True)
+class WorldNodeConfig:
+    run: str
+    connect: str | None
+    zenoh_config: Path | None
+    n: int
+    steps: int
+    seed: int
+    route: str
+    behaviour: str
+    tuning: str
+    rate_hz: float | None
+    out: Path | None
+    ready_timeout_s: float
+    parent_pid: int | None
+
+
+@dataclass
+class Counters:
+    sent: int = 0  # inboxes published
+    delivered: int = 0  # valid outboxes applied at their own tick
+    late: int = 0  # valid outboxes that arrived after their tick was integrated
+    invalid: int = 0  # malformed, wrong schema, wrong key, non-finite, oversized
+    missed: int = 0  # (robot, tick) pairs integrated without that robot's outbox
+    invalid_reasons: dict[str, int] = field(default_factory=dict)
+
+
+class Mailbox:
+    """Thread-safe store of the outboxes the zenoh callback thread receives."""
+
+    def __init__(self, counters: Counters) -> None:
+        self.cond = threading.Condition()
+        self.by_tick: dict[int, dict[int, dict[str, Any]]] = {}
+        self.latest: dict[int, dict[str, Any]] = {}
+        self.integrated = -1  # last tick integrated
+        self.c = counters
+
+    def on_sample(self, key: str, data: bytes) -> None:
+        rid = keys.robot_id_of(key)
+        try:
+            out = decode_outbox(data, expect_id=rid)
+        except WireError as exc:
+            with self.cond:
+                self.c.invalid += 1
+                reason = str(exc).split(":")[0][:60]
+                self.c.invalid_reasons[reason] = self.c.invalid_reasons.get(reason, 0) + 1
+            return
+        with self.cond:
+            if out["tick"] <= self.integrated:
+                self.c.late += 1
+            else:
+                self.by_tick.setdefault(out["tick"], {})[out["id"]] = out
+            prev = self.latest.get(out["id"])
+            if prev is None or prev["tick"] < out["tick"]:
+                self.latest[out["id"]] = out
+            self.cond.notify_all()
+
+    def wait_all(self, tick: int, want: set[int], live: Any, deadline: float) -> None:
+        """Block until every robot in want & live() answered `tick`, or the deadline."""
+        with self.cond:
+            while True:
+                got = self.by_tick.get(tick, {})
+                if all(i in got for i in want & live()):
+                    return
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return
+                self.cond.wait(timeout=min(left, 0.05))
+
+    def take(self, tick: int, realtime: bool) -> dict[int, dict[str, Any]]:
+        """The outboxes integrated at `tick`: exact-tick ones; in real-time mode a robot
+        without one keeps its latest earlier command (a late command applies next tick)."""
+        with self.cond:
+            outs = self.by_tick.pop(tick, {})
+            if realtime:
+                for i, out in self.latest.items():
+                    if i not in outs and out["tick"] < tick:
+                        outs[i] = out
+            self.c.delivered += sum(1 for o in outs.values() if o["tick"] == tick)
+            self.integrated = tick
+            for t in [t for t in self.by_tick if t <= tick]:
+                del self.by_tick[t]
+            return outs
+
+
+class Liveness:
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.lock = threading.Lock()
+        self.alive: set[int] = set()
+        self.events: list[dict[str, Any]] = []
+        self.seen: set[int] = set()
+
+    def on_sample(self, key: str, put: bool, tick: int) -> None:
+        rid = keys.robot_id_of(key)
+        if rid is None or not 0 <= rid < self.n:
+            return
+        with self.lock:
+            if put:
+                self.alive.add(rid)
+                self.seen.add(rid)
+            else:
+                self.alive.discard(rid)
+            self.events.append({"tick": tick, "robot": rid, "event": "up" if put else "down"})
+
+    def __call__(self) -> set[int]:
+        with self.lock:
+            return set(self.alive)
+
+
+def parse(argv: list[str] | None) -> WorldNodeConfig:
+    p = argparse.ArgumentParser(prog="world.node")
+    p.add_argument("--run", required=True)
+    p.add_argument("--connect", default=None)
+    p.add_argument("--zenoh-config", type=Path, default=None)
+    p.add_argument("--n", type=int, required=True)
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
+    p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
+    p.add_argument("--tuning", choices=TUNINGS, default="bso")
+    p.add_argument("--rate", type=float, default=None, help="real-time ticks per second")
+    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--ready-timeout", type=float, default=30.0)
+    p.add_argument("--parent-pid", type=int, default=None)
+    a = p.parse_args(argv)
+    if (a.connect is None) == (a.zenoh_config is None):
+        p.error("give exactly one of --connect and --zenoh-config")
+    return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,
+                           a.seed, a.route, a.behaviour, a.tuning, a.rate, a.out,
+                           a.ready_timeout, a.parent_pid)
+
+
+def run(cfg: WorldNodeConfig) -> int:
+    import zenoh
+
+    from wire.zsession import client_config, open_session
+
+    die_with_parent(cfg.parent_pid)
+    stop = stop_event()
+    robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning)
+    world = World(WorldConfig(n_robots=cfg.n, dt_s=robot_cfg.dt_s), cfg.seed)
+    counters = Counters()
+    mail = Mailbox(counters)
+    live = Liveness(cfg.n)
+    tick_now = [0]
+    session = open_session(client_config(cfg.connect, cfg.zenoh_config))
+    block = zenoh.CongestionControl.BLOCK
+    pubs = {i: session.declare_publisher(keys.robot_in(cfg.run, i), congestion_control=block,
+                                         express=True) for i in world.ids}
+    truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
+    status_pub = session.declare_publisher(keys.world_status(cfg.run), congestion_control=block)
+    subs = [
+        session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: mail.on_sample(
+            str(s.key_expr), s.payload.to_bytes())),
+        session.liveliness().declare_subscriber(
+            keys.all_alive_robots(cfg.run), lambda s: live.on_sample(
+                str(s.key_expr), s.kind == zenoh.SampleKind.PUT, tick_now[0]), history=True),
+    ]
+    token = session.liveliness().declare_token(keys.alive_world(cfg.run))
+
+    def status(event: str, **extra: Any) -> None:
+        status_pub.put(json.dumps({"event": event, **extra}).encode())
+
+    t_start = time.monotonic()
+    code = 0
+    log = RunLog(cfg.out, cfg.n, 0, robot_cfg.l_d_m)
+    try:
+        while len(live()) < cfg.n and not stop.is_set():
+            if time.monotonic() - t_start > cfg.ready_timeout_s:
+                missing = sorted(set(world.ids) - live())
+                print(f"world: robots {missing} not up after {cfg.ready_timeout_s} s",
+                      file=sys.stderr)
+                status("failed", reason="robots not ready", missing=missing)
+                return 2
+            time.sleep(0.01)
+        ready_s = time.monotonic() - t_start
+        status("ready", ready_s=ready_s)
+        t0 = time.perf_counter()
+        period = None if cfg.rate_hz is None else 1.0 / cfg.rate_hz
+        next_tick = time.monotonic()
+        ticks_done = 0
+        for k in range(cfg.steps):
+            if stop.is_set():
+                break
+            tick_now[0] = k
+            alive = live()
+            for i, msg in world.inboxes(sorted(alive)).items():
+                pubs[i].put(encode(msg))
+                counters.sent += 1
+            if period is None:
+                mail.wait_all(k, alive, live, time.monotonic() + LOCKSTEP_DEADLINE_S)
+            else:
+                next_tick += period
+                time.sleep(max(0.0, next_tick - time.monotonic()))
+            outs = mail.take(k, realtime=period is not None)
+            counters.missed += len(alive - {i for i, o in outs.items() if o["tick"] == k})
+            err = log.record(k, world.poses, outs)
+            truth_pub.put(encode({"tick": k, "poses": world.poses.tolist(),
+                                  "alive": sorted(alive)}))
+            world.apply(outs)
+            ticks_done = k + 1
+            if k % STATUS_EVERY_TICKS == 0 or k == cfg.steps - 1:
+                wall = time.perf_counter() - t0
+                status("progress", step=k + 1, steps=cfg.steps, sim_time_s=world.t_s,
+                       mean_error_m=None if err != err else err,
+                       ticks_per_s=(k + 1) / wall if wall > 0 else 0.0)
+        wall = time.perf_counter() - t0
+        log.close_series(world.poses)
+        summary = log.summary(
+            {"mode": "distributed", "n_robots": cfg.n, "steps": ticks_done, "seed": cfg.seed,
+             "dt_s": robot_cfg.dt_s, "route": cfg.route, "behaviour": cfg.behaviour,
+             "tuning": cfg.tuning, "clock": "lockstep" if period is None else
+             f"realtime {cfg.rate_hz} Hz", "interrupted": ticks_done < cfg.steps},
+            world.poses,
+            {"steps_per_s": ticks_done / wall if wall > 0 else 0.0, "wall_s": wall,
+             "ready_s": ready_s})
+        summary["messages"] = asdict(counters)
+        summary["liveliness_events"] = live.events
+        if cfg.out is not None:
+            write_summary(cfg.out, summary)
+        status("done", steps=ticks_done, interrupted=ticks_done < cfg.steps)
+        code = 0 if ticks_done == cfg.steps else 130
+    finally:
+        for obj in (token, *subs, truth_pub, status_pub, *pubs.values()):
+            try:
+                obj.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        session.close()
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run(parse(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
