@@ -1,0 +1,65 @@
+"""Helpers for tests that run real processes over a real Zenoh router on loopback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from wire.zsession import bound_endpoint, open_session, router_config
+
+
+@contextmanager
+def router() -> Iterator[tuple[Any, str]]:
+    """An embedded router on 127.0.0.1 at a free port: (session, endpoint)."""
+    s = open_session(router_config())
+    try:
+        yield s, bound_endpoint(s)
+    finally:
+        s.close()
+
+
+def start(*argv: str, **kw: Any) -> subprocess.Popen:  # type: ignore[type-arg]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen([sys.executable, "-m", *argv], env=env,
+                            stdin=subprocess.DEVNULL, **kw)
+
+
+def stop(procs: list[subprocess.Popen], timeout: float = 10.0) -> None:  # type: ignore[type-arg]
+    """End the processes we started: SIGTERM, then SIGKILL; never anything else."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is not alive
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def wait_until(pred: Any, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")

@@ -1,0 +1,185 @@
+"""The distributed emulator with real processes over a real Zenoh router on loopback."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+
+from bus import alive, router, start, stop, wait_until
+from launcher.engine import RunConfig, run_inprocess
+from wire import keys
+from wire.messages import decode_inbox, encode, outbox_message
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def spawn(tmp: Path, *args: str, timeout: float = 180) -> tuple[int, dict]:  # type: ignore[type-arg]
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out", str(tmp),
+                        "--quiet", *args], capture_output=True, text=True, timeout=timeout)
+    return p.returncode, json.loads((tmp / "summary.json").read_text())
+
+
+def max_pose_diff(a: dict, b: dict) -> float:  # type: ignore[type-arg]
+    return max(abs(x - y) for k in a for x, y in zip(a[k], b[k], strict=True))
+
+
+def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
+    rc, s = spawn(tmp_path / "d", "--n", "7", "--steps", "1000", "--seed", "2")
+    assert rc == 0
+    ref = run_inprocess(RunConfig(7, 1000, 2), None)
+    assert s["mode"] == "distributed"
+    assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
+    assert s["mean_error_m"] == ref["mean_error_m"] and s["mean_error_m"] <= 0.05
+    assert s["convergence_step"] is not None and s["valid_v"]
+    assert s["min_separation_m"] >= 0.5
+    m = s["messages"]
+    assert m["sent"] == m["delivered"] == 7 * 1000 and m["invalid"] == m["late"] == 0
+    procs = s["processes"]
+    assert len(procs) == 8 and all(p.get("exit_code") == 0 for p in procs)
+    assert {p["role"] for p in procs} == {"world", "robot"}
+    assert not any(alive(p["pid"]) for p in procs)
+
+
+def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path):  # type: ignore[no-untyped-def]
+    world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
+                  "--steps", str(steps), "--seed", "3", "--out", str(out), "--quiet")
+    robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
+                   f"0-{n - 1}", "--seed", "3")
+    return world, robots
+
+
+def test_observer_sees_no_inbox_beyond_range(tmp_path: Path) -> None:
+    """An observer on the bus checks every inbox against the ground truth of its tick."""
+    n, steps, run = 9, 300, "obs"
+    inboxes: dict[int, list[dict]] = {}  # type: ignore[type-arg]
+    truth: dict[int, np.ndarray] = {}
+    lock = threading.Lock()
+    with router() as (s, ep):
+        def on_in(sample) -> None:  # type: ignore[no-untyped-def]
+            msg = decode_inbox(sample.payload.to_bytes())
+            with lock:
+                inboxes.setdefault(msg["tick"], []).append(msg)
+
+        def on_truth(sample) -> None:  # type: ignore[no-untyped-def]
+            t = msgpack.unpackb(sample.payload.to_bytes())
+            with lock:
+                truth[t["tick"]] = np.asarray(t["poses"])
+
+        subs = [s.declare_subscriber(keys.all_robot_in(run), on_in),
+                s.declare_subscriber(keys.world_tick(run), on_truth)]
+        world, robots = run_world_and_robots(ep, run, n, steps, tmp_path)
+        try:
+            assert world.wait(timeout=120) == 0
+            assert robots.wait(timeout=30) == 0
+        finally:
+            stop([world, robots])
+            for sub in subs:
+                sub.undeclare()
+    checked = 0
+    for tick, msgs in inboxes.items():
+        poses = truth[tick]
+        for msg in msgs:
+            me = poses[msg["to"]]
+            det_ids = [d[0] for d in msg["det"]]
+            assert [b[0] for b in msg["bc"]] == [j for j in det_ids if any(
+                b[0] == j for b in msg["bc"])]  # broadcasts only of detected robots
+            for j, r, _ in msg["det"]:
+                true_r = math.hypot(*(poses[j, :2] - me[:2]))
+                assert true_r <= 10.0 + 1e-9 and abs(true_r - r) < 1e-9
+            in_range = {j for j in range(n) if j != msg["to"]
+                        and math.hypot(*(poses[j, :2] - me[:2])) <= 10.0}
+            assert set(det_ids) == in_range
+            checked += 1
+    assert checked == n * steps
+
+
+HOSTILE = [
+    b"\x00garbage\xff",
+    encode({**outbox_message({"id": 3, "seq": 1, "tick": 5, "cmd": [0.1, 0.0], "bc": {},
+                              "tel": {}}), "schema": 99}),
+    encode(outbox_message({"id": 3, "seq": 1, "tick": 5, "cmd": [math.nan, 0.0], "bc": {},
+                           "tel": {}})),
+    b"\x91" * 300_000,  # oversized
+]
+
+
+def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
+    n, steps, run = 5, 400, "hostile"
+    from agents.robot import Robot, make_config
+
+    other = Robot(4, make_config(), 3, leader=False)
+    inbox = {"to": 4, "seq": 0, "tick": 10**6, "t": 0.0, "heading": 0.0, "det": [], "bc": []}
+    wrong_id = encode(outbox_message(other.step(inbox)))  # robot 4's outbox, sent on 3's key
+    bad = [*HOSTILE, wrong_id]
+    with router() as (s, ep):
+        world, robots = run_world_and_robots(ep, run, n, steps, tmp_path)
+        import zenoh
+
+        pub = s.declare_publisher(keys.robot_out(run, 3),
+                                  congestion_control=zenoh.CongestionControl.BLOCK)
+        sent = 0
+        try:
+            wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
+            for _ in range(10):
+                for b in bad:
+                    pub.put(b)
+                    sent += 1
+                time.sleep(0.02)
+            assert world.wait(timeout=120) == 0
+            assert robots.wait(timeout=30) == 0
+        finally:
+            pub.undeclare()
+            stop([world, robots])
+    summ = json.loads((tmp_path / "summary.json").read_text())
+    assert summ["messages"]["invalid"] == sent
+    ref = run_inprocess(RunConfig(n, steps, 3), None)
+    assert max_pose_diff(summ["final_poses"], ref["final_poses"]) <= 1e-9  # unharmed
+
+
+def test_spawn_bad_input_one_line() -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--rate", "-3"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_sigkill_of_launcher_takes_children(tmp_path: Path) -> None:
+    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "100000", "--out",
+              str(tmp_path), "--quiet")
+    try:
+        wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
+        kids = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)],
+                                               capture_output=True, text=True).stdout.split()]
+        assert len(kids) == 6
+        p.kill()
+        p.wait()
+        wait_until(lambda: not any(alive(k) for k in kids), 10, "children to die")
+    finally:
+        stop([p])
+
+
+def test_ctrl_c_stops_everything_cleanly(tmp_path: Path) -> None:
+    import signal
+
+    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "100000", "--out",
+              str(tmp_path), "--quiet")
+    try:
+        wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
+        time.sleep(1.0)
+        kids = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)],
+                                               capture_output=True, text=True).stdout.split()]
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=30) == 130
+        assert not any(alive(k) for k in kids)
+        s = json.loads((tmp_path / "summary.json").read_text())
+        assert s["interrupted"] and s["steps"] > 0
+    finally:
+        stop([p])
