@@ -160,10 +160,35 @@ def cmd_robots(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def cmd_router(args: argparse.Namespace) -> int:
+    """A standalone Zenoh router (no zenohd needed) for runs across machines."""
+    import time
+
+    from wire.proc import stop_event
+    from wire.zsession import open_session, router_config
+
+    host, _, port = args.listen.removeprefix("tcp/").rpartition(":")
+    stop = stop_event()
+    s = open_session(router_config(host, int(port)))
+    print(f"launcher: router listening on {args.listen}", file=sys.stderr, flush=True)
+    while not stop.is_set():
+        time.sleep(0.2)
+    s.close()
+    return 0
+
+
+def _endpoint(text: str) -> str:
+    host, sep, port = text.removeprefix("tcp/").rpartition(":")
+    if not text.startswith("tcp/") or not sep or not host or not port.isdigit():
+        raise argparse.ArgumentTypeError(f"endpoint must look like tcp/HOST:PORT, got {text!r}")
+    return text
+
+
 def _add_bus_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run", required=True, help="run id shared by the world and its robots")
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--connect", help="Zenoh router endpoint, e.g. tcp/10.0.0.5:7447")
+    g.add_argument("--connect", type=_endpoint,
+                   help="Zenoh router endpoint, e.g. tcp/10.0.0.5:7447")
     g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
 
 
@@ -194,6 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--tuning", choices=TUNINGS, default="bso")
     _add_bus_options(ro)
     ro.set_defaults(func=cmd_robots)
+    rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
+    rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
+    rt.set_defaults(func=cmd_router)
     return parser
 
 

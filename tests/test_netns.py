@@ -1,0 +1,87 @@
+"""Across network namespaces: router and world in one, robots in another, real TCP between.
+
+Needs root and iproute2 (CI runs as root); skipped otherwise. The namespaces, the veth pair
+and every process are created here and removed at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from launcher.engine import RunConfig, run_inprocess
+
+pytestmark = [
+    pytest.mark.timeout(240),
+    pytest.mark.skipif(os.geteuid() != 0 or shutil.which("ip") is None,
+                       reason="needs root and iproute2 to make network namespaces"),
+]
+
+
+def sh(*cmd: str) -> None:
+    subprocess.run(cmd, check=True, capture_output=True)
+
+
+@pytest.fixture
+def two_hosts():  # type: ignore[no-untyped-def]
+    tag = f"bso{os.getpid() % 100000}"
+    a, b = f"{tag}a", f"{tag}b"
+    sh("ip", "netns", "add", a)
+    sh("ip", "netns", "add", b)
+    try:
+        sh("ip", "link", "add", f"{tag}va", "type", "veth", "peer", "name", f"{tag}vb")
+        sh("ip", "link", "set", f"{tag}va", "netns", a)
+        sh("ip", "link", "set", f"{tag}vb", "netns", b)
+        sh("ip", "-n", a, "addr", "add", "10.231.0.1/30", "dev", f"{tag}va")
+        sh("ip", "-n", b, "addr", "add", "10.231.0.2/30", "dev", f"{tag}vb")
+        for ns, dev in ((a, f"{tag}va"), (b, f"{tag}vb")):
+            sh("ip", "-n", ns, "link", "set", dev, "up")
+            sh("ip", "-n", ns, "link", "set", "lo", "up")
+        yield a, b, "10.231.0.1"
+    finally:
+        subprocess.run(["ip", "netns", "del", a], capture_output=True)
+        subprocess.run(["ip", "netns", "del", b], capture_output=True)
+
+
+def in_ns(ns: str, *argv: str) -> subprocess.Popen:  # type: ignore[type-arg]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "launcher.cli",
+                             *argv], env=env, stdin=subprocess.DEVNULL)
+
+
+def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    a, b, host = two_hosts
+    ep = f"tcp/{host}:7447"
+    n, steps = 5, 300
+    procs = [in_ns(a, "router", "--listen", ep)]
+    try:
+        import time
+
+        time.sleep(1.0)
+        procs.append(in_ns(a, "world", "--run", "ns", "--connect", ep, "--n", str(n),
+                           "--steps", str(steps), "--seed", "4", "--out", str(tmp_path),
+                           "--quiet"))
+        procs.append(in_ns(b, "robots", "--run", "ns", "--connect", ep, "--ids",
+                           f"0-{n - 1}", "--seed", "4"))
+        assert procs[1].wait(timeout=120) == 0
+        assert procs[2].wait(timeout=30) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["messages"]["delivered"] == n * steps
+    ref = run_inprocess(RunConfig(n, steps, 4), None)
+    assert s["final_poses"] == ref["final_poses"]
