@@ -37,6 +37,7 @@ class NodeConfig:
     tuning: str
     idle_timeout_s: float
     parent_pid: int | None
+    noop: bool = False
 
 
 def parse(argv: list[str] | None) -> NodeConfig:
@@ -52,12 +53,14 @@ def parse(argv: list[str] | None) -> NodeConfig:
     p.add_argument("--tuning", choices=TUNINGS, default="bso")
     p.add_argument("--idle-timeout", type=float, default=60.0)
     p.add_argument("--parent-pid", type=int, default=None)
+    p.add_argument("--noop", action="store_true",
+                   help="benchmark ceiling: answer every inbox with one canned outbox")
     a = p.parse_args(argv)
     if (a.connect is None) == (a.zenoh_config is None):
         p.error("give exactly one of --connect and --zenoh-config")
     return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
                       a.leader_id, a.route, a.behaviour, a.tuning, a.idle_timeout,
-                      a.parent_pid)
+                      a.parent_pid, a.noop)
 
 
 def run(cfg: NodeConfig) -> int:
@@ -85,6 +88,7 @@ def run(cfg: NodeConfig) -> int:
     status = session.declare_subscriber(keys.world_status(cfg.run), on_status)
     token = session.liveliness().declare_token(keys.alive_robot(cfg.run, cfg.robot_id))
     invalid = stale = 0
+    canned: dict | None = None  # type: ignore[type-arg]
     last_tick = -1
     last_rx = time.monotonic()
     try:
@@ -111,6 +115,11 @@ def run(cfg: NodeConfig) -> int:
                 stale += 1
                 continue
             last_tick = inbox["tick"]
+            if cfg.noop:  # same message size, no robot work
+                canned = canned or outbox_message(robot.step(inbox))
+                canned["tick"], canned["seq"] = inbox["tick"], canned["seq"] + 1
+                pub.put(encode(canned))
+                continue
             pub.put(encode(outbox_message(robot.step(inbox))))
     finally:
         for obj in (token, status, sub, pub):

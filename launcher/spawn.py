@@ -17,6 +17,7 @@ import secrets
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +26,85 @@ from typing import Any
 from launcher.progress import Progress
 
 STOP_GRACE_S = 5.0
+
+
+class ForkedProc:
+    """A robot process forked by the zygote (agents.zygote): the Popen calls the
+    supervisor uses, fed by the zygote's exit reports; signals go by PID."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+        self._done = threading.Event()
+
+    def exited(self, code: int) -> None:
+        self.returncode = code
+        self._done.set()
+
+    def poll(self) -> int | None:
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        if not self._done.wait(timeout):
+            raise subprocess.TimeoutExpired(f"robot pid {self.pid}", timeout or 0.0)
+        return self.returncode  # type: ignore[return-value]
+
+    def send_signal(self, sig: int) -> None:
+        if self.returncode is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+class Zygote:
+    """Client of the robot fork server: start robots, learn their PIDs and exit codes."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "agents.zygote", str(os.getpid())], env=env,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+        self.started: queue.SimpleQueue[tuple[int, int]] = queue.SimpleQueue()
+        self.procs: dict[int, ForkedProc] = {}
+        self.early: dict[int, int] = {}
+        self.lock = threading.Lock()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            msg = json.loads(line)
+            if "started" in msg:
+                self.started.put((msg["started"], msg["pid"]))
+            elif "exited" in msg:
+                with self.lock:
+                    fp = self.procs.get(msg["exited"])
+                    if fp is None:
+                        self.early[msg["exited"]] = msg["code"]
+                    else:
+                        fp.exited(msg["code"])
+
+    def spawn(self, rid: int, argv: list[str]) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write((json.dumps({"id": rid, "argv": argv}) + "\n").encode())
+        self.proc.stdin.flush()
+
+    def collect(self, count: int, timeout: float = 30.0) -> dict[int, ForkedProc]:
+        out = {}
+        for _ in range(count):
+            rid, pid = self.started.get(timeout=timeout)
+            fp = ForkedProc(pid)
+            with self.lock:
+                self.procs[pid] = fp
+                if pid in self.early:
+                    fp.exited(self.early.pop(pid))
+            out[rid] = fp
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()  # no more robots: the zygote leaves when they have
+        return out
 
 
 class Phase(enum.Enum):
@@ -46,7 +126,7 @@ ALLOWED = {
 class Child:
     role: str  # "world" or "robot"
     rid: int | None
-    proc: subprocess.Popen  # type: ignore[type-arg]
+    proc: Any  # subprocess.Popen, or ForkedProc for robots forked by the zygote
     stopped_by_us: bool = False
 
     def describe(self) -> dict[str, Any]:
@@ -74,6 +154,8 @@ class SpawnConfig:
     tuning: str = "bso"
     rate_hz: float | None = None
     quiet: bool = False
+    zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
+    noop: bool = False  # robots that do no work (the benchmark's messaging ceiling)
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -94,8 +176,7 @@ class Supervisor:
     def _common_args(self, endpoint: str) -> list[str]:
         c = self.cfg
         return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
-                "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning,
-                "--parent-pid", str(os.getpid())]
+                "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning]
 
     def _start(self, role: str, rid: int | None, argv: list[str]) -> None:
         env = {**os.environ, **self.cfg.extra_env, "PYTHONUNBUFFERED": "1"}
@@ -105,12 +186,21 @@ class Supervisor:
     def start_all(self, endpoint: str) -> None:
         c = self.cfg
         world = ["world.node", *self._common_args(endpoint), "--n", str(c.n), "--steps",
-                 str(c.steps), "--out", str(c.out)]
+                 str(c.steps), "--out", str(c.out), "--parent-pid", str(os.getpid())]
         if c.rate_hz is not None:
             world += ["--rate", str(c.rate_hz)]
         self._start("world", None, world)
-        for i in range(c.n):
-            self._start("robot", i, ["agents.node", "--id", str(i), *self._common_args(endpoint)])
+        robot_args = {i: ["--id", str(i), *self._common_args(endpoint),
+                          *(["--noop"] if c.noop else [])] for i in range(c.n)}
+        if not c.zygote:
+            for i, argv in robot_args.items():
+                self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
+            return
+        self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
+        for i, argv in robot_args.items():
+            self.zygote.spawn(i, argv)
+        for i, fp in sorted(self.zygote.collect(c.n).items()):
+            self.children.append(Child("robot", i, fp))
 
     def world(self) -> Child:
         return self.children[0]
@@ -136,7 +226,14 @@ class Supervisor:
                 ch.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 ch.proc.kill()
-                ch.proc.wait()
+                ch.proc.wait(timeout=STOP_GRACE_S)
+        zyg = getattr(self, "zygote", None)
+        if zyg is not None:
+            try:
+                zyg.proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                zyg.proc.kill()
+                zyg.proc.wait()
 
 
 def spawn(cfg: SpawnConfig) -> int:
@@ -144,6 +241,13 @@ def spawn(cfg: SpawnConfig) -> int:
     from wire import keys
     from wire.zsession import bound_endpoint, open_session, router_config
 
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # explicit, so a launcher started with SIGINT ignored (a background job) still stops
+    # politely, and SIGTERM is a polite stop too
+    signal.signal(signal.SIGINT, interrupt)
+    signal.signal(signal.SIGTERM, interrupt)
     sup = Supervisor(cfg)
     cfg.out.mkdir(parents=True, exist_ok=True)
     router = open_session(router_config())

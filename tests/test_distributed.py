@@ -14,7 +14,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from bus import alive, router, start, stop, wait_until
+from bus import alive, descendants, router, start, stop, wait_until
 from launcher.engine import RunConfig, run_inprocess
 from wire import keys
 from wire.messages import decode_inbox, encode, outbox_message
@@ -156,9 +156,8 @@ def test_sigkill_of_launcher_takes_children(tmp_path: Path) -> None:
               str(tmp_path), "--quiet")
     try:
         wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
-        kids = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)],
-                                               capture_output=True, text=True).stdout.split()]
-        assert len(kids) == 6
+        wait_until(lambda: len(descendants(p.pid)) == 7, 30, "world, zygote and 5 robots")
+        kids = descendants(p.pid)
         p.kill()
         p.wait()
         wait_until(lambda: not any(alive(k) for k in kids), 10, "children to die")
@@ -174,8 +173,8 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path: Path) -> None:
     try:
         wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
         time.sleep(1.0)
-        kids = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)],
-                                               capture_output=True, text=True).stdout.split()]
+        kids = descendants(p.pid)
+        assert len(kids) == 7
         p.send_signal(signal.SIGINT)
         assert p.wait(timeout=30) == 130
         assert not any(alive(k) for k in kids)

@@ -1,0 +1,110 @@
+"""A fork server for robot processes: imports everything a robot needs except zenoh, then
+forks one child per robot on request. Each child imports zenoh and opens its own session
+only after the fork, so no process ever forks with zenoh loaded (REFERENCE.md section 4),
+while the children share the parent's numpy and Python pages copy-on-write: start-up takes
+milliseconds instead of ~0.35 s of imports per robot, and each robot's PSS drops (see
+docs/performance.md).
+
+Protocol on stdin/stdout, one JSON object per line:
+    in:  {"argv": [...agents.node arguments...], "id": 3}
+    out: {"started": 3, "pid": 12345}
+    out: {"exited": 12345, "code": 0}          (code < 0: killed by signal -code)
+stdin closed: no more robots; the zygote exits once every child has exited.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import os
+import select
+import signal
+import sys
+
+import msgpack  # noqa: F401  (preloaded for the children)
+import numpy  # noqa: F401
+
+import agents.node
+import agents.robot  # noqa: F401
+from wire.proc import die_with_parent
+
+
+def _child(argv: list[str], zygote_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+    devnull = os.open(os.devnull, os.O_RDWR)
+    os.dup2(devnull, 0)
+    os.dup2(devnull, 1)  # stdout is the zygote's report channel: not the robot's
+    code = 1
+    try:
+        code = agents.node.main([*argv, "--parent-pid", str(zygote_pid)])
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    except BaseException:  # noqa: BLE001 - report, never fall back into the zygote loop
+        import traceback
+
+        traceback.print_exc()
+    finally:
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _report(obj: dict[str, int]) -> None:
+    sys.stdout.write(json.dumps(obj) + "\n")
+    sys.stdout.flush()
+
+
+def _reap(children: set[int]) -> None:
+    while children:
+        try:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            return
+        children.discard(pid)
+        code = os.waitstatus_to_exitcode(status)
+        _report({"exited": pid, "code": code})
+
+
+def main() -> int:
+    die_with_parent(int(sys.argv[1]) if len(sys.argv) > 1 else None)
+    # SIGINT/SIGTERM: pass on to the children, keep reaping until they are gone
+    children: set[int] = set()
+
+    def forward(signum: int, frame: object) -> None:
+        for pid in list(children):
+            try:
+                os.kill(pid, signum)
+            except ProcessLookupError:
+                pass
+
+    signal.signal(signal.SIGINT, forward)
+    signal.signal(signal.SIGTERM, forward)
+    gc.collect()
+    gc.freeze()  # keep the preloaded objects' pages shared with the children
+    me = os.getpid()
+    open_in = True
+    buf = b""
+    while open_in or children:
+        r, _, _ = select.select([0] if open_in else [], [], [], 0.05)
+        if r:
+            chunk = os.read(0, 65536)
+            if not chunk:
+                open_in = False
+            buf += chunk
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                req = json.loads(line)
+                pid = os.fork()
+                if pid == 0:
+                    _child(req["argv"], me)
+                children.add(pid)
+                _report({"started": req["id"], "pid": pid})
+        _reap(children)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
