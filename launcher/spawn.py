@@ -167,6 +167,7 @@ class Supervisor:
         self.run_id = f"r{os.getpid()}{secrets.token_hex(3)}"
         self.status: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
         self.unexpected: list[str] = []
+        self.startup_s: float | None = None  # launch -> every robot process up
 
     def to(self, phase: Phase) -> None:
         if phase not in ALLOWED[self.phase]:
@@ -271,9 +272,11 @@ def spawn(cfg: SpawnConfig) -> int:
                 bar.update(st["step"], f"t {st['sim_time_s']:.1f} s, err "
                            f"{'-' if err is None else f'{err:.3f}'} m, "
                            f"{st['ticks_per_s']:.0f} ticks/s")
-            elif st["event"] == "ready" and not cfg.quiet:
-                print(f"launcher: {cfg.n} robots ready in {st['ready_s']:.2f} s",
-                      file=sys.stderr)
+            elif st["event"] == "ready":
+                sup.startup_s = time.monotonic() - t0
+                if not cfg.quiet:
+                    print(f"launcher: {cfg.n} robots ready {sup.startup_s:.2f} s after "
+                          "launch", file=sys.stderr)
     except KeyboardInterrupt:
         interrupted = True
         print("\nlauncher: interrupted, stopping every process", file=sys.stderr)
@@ -298,6 +301,7 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     summary["processes"] = [ch.describe() for ch in sup.children]
     summary["unexpected_exits"] = sup.unexpected
     summary["launcher_wall_s"] = wall_s
+    summary["startup_s"] = sup.startup_s
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         return 130

@@ -56,6 +56,7 @@ class Counters:
     late: int = 0  # valid outboxes that arrived after their tick was integrated
     invalid: int = 0  # malformed, wrong schema, wrong key, non-finite, oversized
     missed: int = 0  # (robot, tick) pairs integrated without that robot's outbox
+    late_ticks: int = 0  # ticks integrated while some live robot's outbox was missing
     invalid_reasons: dict[str, int] = field(default_factory=dict)
 
 
@@ -228,7 +229,9 @@ def run(cfg: WorldNodeConfig) -> int:
                 next_tick += period
                 time.sleep(max(0.0, next_tick - time.monotonic()))
             outs = mail.take(k, realtime=period is not None)
-            counters.missed += len(alive - {i for i, o in outs.items() if o["tick"] == k})
+            missing = len(alive - {i for i, o in outs.items() if o["tick"] == k})
+            counters.missed += missing
+            counters.late_ticks += missing > 0
             err = log.record(k, world.poses, outs)
             truth_pub.put(encode({"tick": k, "poses": world.poses.tolist(),
                                   "alive": sorted(alive)}))
