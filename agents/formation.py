@@ -200,7 +200,8 @@ def _around_leader(leader: tuple[float, float], leader_heading: float, side: int
             leader[1] + BESIDE_LEADER_M * math.sin(lat) + BESIDE_LEADER_M * math.sin(lat))
 
 
-def flock_reference(neighbours: list[Seen], own_heading: float) -> tuple[float, float, float] | None:
+def flock_reference(neighbours: list[Seen],
+                    own_heading: float) -> tuple[float, float, float] | None:
     """Flocking mode: (x, y) of the centroid of the neighbours that broadcast, in this robot's
     frame, and the circular mean of their headings (absolute). None if nobody broadcasts."""
     talking = [s for s in neighbours if s.bc is not None]

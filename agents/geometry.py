@@ -34,7 +34,8 @@ def phi_d_for_side(side: int) -> float:
 def desired_pose(
     leader_pose: tuple[float, float, float], l_d: float, phi_d: float
 ) -> tuple[float, float, float]:
-    """Eq. (3): x_d = x_l - l_d cos(th_l + phi_d), y_d = y_l - l_d sin(th_l + phi_d), th_d = th_l."""
+    """Eq. (3): x_d = x_l - l_d cos(th_l + phi_d), y_d = y_l - l_d sin(th_l + phi_d),
+    th_d = th_l."""
     x_l, y_l, th_l = leader_pose
     return (x_l - l_d * math.cos(th_l + phi_d), y_l - l_d * math.sin(th_l + phi_d), th_l)
 

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from agents.robot import Robot, RobotConfig
-from world.runlog import RunLog, write_summary
 from wire.messages import decode_inbox, decode_outbox, encode, outbox_message
+from world.runlog import RunLog, write_summary
 from world.world import World, WorldConfig
 
 LEADER_ID = 0

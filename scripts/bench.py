@@ -89,9 +89,9 @@ def machine() -> str:
     except FileNotFoundError:
         pass
     mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    import zenoh  # noqa: F401
-
     from importlib.metadata import version
+
+    import zenoh  # noqa: F401
     return (f"{os.cpu_count()} cores ({cpu}), {mem:.0f} GiB, Linux {platform.release()}, "
             f"Python {platform.python_version()}, eclipse-zenoh {version('eclipse-zenoh')}, "
             f"msgpack {version('msgpack')}, numpy {version('numpy')}")

@@ -13,8 +13,8 @@ from pathlib import Path
 import msgpack
 import numpy as np
 import pytest
-
 from bus import alive, descendants, router, start, stop, wait_until
+
 from launcher.engine import RunConfig, run_inprocess
 from wire import keys
 from wire.messages import decode_inbox, encode, outbox_message

@@ -34,7 +34,8 @@ def test_same_seed_same_summary(tmp_path: Path) -> None:
     b = run_inprocess(RunConfig(7, 300, 3), tmp_path / "b")
     a.pop("timing"), b.pop("timing")
     assert a == b
-    assert (tmp_path / "a" / "robots.csv").read_bytes() == (tmp_path / "b" / "robots.csv").read_bytes()
+    csv_a, csv_b = tmp_path / "a" / "robots.csv", tmp_path / "b" / "robots.csv"
+    assert csv_a.read_bytes() == csv_b.read_bytes()
     c = run_inprocess(RunConfig(7, 300, 4), None)
     assert c["final_poses"] != a["final_poses"]
 

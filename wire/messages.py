@@ -11,7 +11,8 @@ outbox (robot i -> world, one per tick): the robot's command, broadcast and tele
 broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
             "lx", "ly": relayed offset to the leader, compass frame, or None,
-            "formed": bool, tracking its slot closely (the leader: always)} (docs/protocol.md has every field).
+            "formed": bool, tracking its slot closely (the leader: always)}
+(docs/protocol.md has every field).
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
 and drop. Encoding is deterministic (same dict, same bytes).
@@ -19,7 +20,6 @@ and drop. Encoding is deterministic (same dict, same bytes).
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import msgpack

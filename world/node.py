@@ -22,10 +22,10 @@ from typing import Any
 
 from agents.robot import BEHAVIOURS, TUNINGS, make_config
 from agents.route import ROUTE_NAMES
-from world.runlog import RunLog, write_summary
 from wire import keys
 from wire.messages import WireError, decode_outbox, encode
 from wire.proc import die_with_parent, stop_event
+from world.runlog import RunLog, write_summary
 from world.world import World, WorldConfig
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick

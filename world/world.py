@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from wire.messages import inbox_message
 from world import kinematics, placement, sensing
 from world.kinematics import DT_S, Limits
 from world.sensing import SensorConfig
-from wire.messages import inbox_message
 
 WORLD_SEED_KEY = 0  # spawn_key of the world's own stream (sensor noise)
 PLACEMENT_SEED_KEY = 2  # spawn_key of the initial placement
