@@ -100,7 +100,8 @@ def cmd_spawn(args: argparse.Namespace) -> int:
     out = _out_dir(args, "spawn")
     return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
                              route=args.route, behaviour=args.behaviour, tuning=args.tuning,
-                             rate_hz=args.rate, quiet=args.quiet))
+                             rate_hz=args.rate, quiet=args.quiet, noop=args.noop,
+                             zygote=not args.no_zygote))
 
 
 def _ids(text: str) -> list[int]:
@@ -204,6 +205,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
                     help="real-time mode: ticks per second on the wall clock (default: "
                     "lockstep)")
+    sp.add_argument("--noop", action="store_true",
+                    help="benchmark ceiling: robots answer with a canned outbox, no work")
+    sp.add_argument("--no-zygote", action="store_true",
+                    help="start each robot with its own interpreter instead of forking it "
+                    "from the preloaded fork server (slower start, more memory)")
     sp.set_defaults(func=cmd_spawn)
     wo = sub.add_parser("world", help="the world process alone, connected to a router")
     _add_run_options(wo, default_n=21, default_steps=600)

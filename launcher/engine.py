@@ -54,8 +54,8 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
     t0 = time.perf_counter()
     for k in range(cfg.steps):
         outs = {}
-        for i, msg in world.inboxes().items():
-            inbox = decode_inbox(encode(msg), expect_to=i, check_content=False)
+        for i, data in world.inbox_bytes().items():
+            inbox = decode_inbox(data, expect_to=i, check_content=False)
             out = robots[i].step(inbox)
             outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
         err = log.record(k, world.poses, outs)

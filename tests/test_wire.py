@@ -36,6 +36,18 @@ def inbox() -> dict:  # type: ignore[type-arg]
     return inbox_message(4, 6, 6, 0.6, 0.3, [[1, 2.0, 0.5]], [[1, bcast()]])
 
 
+def test_preencoded_inbox_equals_plain_encoding() -> None:
+    from wire.messages import encode_inbox
+
+    bcs = {j: bcast(target=j) for j in range(20)}
+    det = [[j, 1.0 + j, 0.1] for j in range(20)]
+    plain = inbox_message(4, 6, 6, 0.6, 0.3, det, [[j, bcs[j]] for j in range(20)])
+    fast = encode_inbox(4, 6, 6, 0.6, 0.3, det, list(range(20)),
+                        {j: encode(b) for j, b in bcs.items()})
+    assert decode_inbox(fast) == decode_inbox(encode(plain))
+    assert fast == encode(plain)
+
+
 def test_round_trips_are_identity() -> None:
     msg = outbox()
     dec = decode_outbox(encode(msg), expect_id=4)

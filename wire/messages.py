@@ -171,6 +171,31 @@ def inbox_message(to: int, seq: int, tick: int, t: float, heading: float,
             "t": t, "heading": heading, "det": det, "bc": bc}
 
 
+def _array_header(n: int) -> bytes:
+    if n < 16:
+        return bytes([0x90 | n])
+    if n < 1 << 16:
+        return b"\xdc" + n.to_bytes(2, "big")
+    return b"\xdd" + n.to_bytes(4, "big")
+
+
+def encode_inbox(to: int, seq: int, tick: int, t: float, heading: float,
+                 det: list[list[Any]], bc_ids: list[int], bc_bytes: dict[int, bytes]) -> bytes:
+    """The bytes of `encode(inbox_message(...))` with the broadcasts given pre-encoded
+    (`encode(bc)` once per sender per tick, instead of once per recipient): the world's
+    cost per tick drops from O(N * neighbours) to O(N) msgpack encodes. Decodes to the
+    same dict (tests/test_wire.py)."""
+    head = encode({"schema": SCHEMA_VERSION, "kind": "in", "to": to, "seq": seq,
+                   "tick": tick, "t": t, "heading": heading, "det": det})
+    # head is a fixmap of 8 entries (0x88); make it 9 and append "bc": [[j, bc], ...]
+    parts = [b"\x89", head[1:], encode("bc"), _array_header(len(bc_ids))]
+    for j in bc_ids:
+        parts.append(b"\x92")
+        parts.append(encode(j))
+        parts.append(bc_bytes[j])
+    return b"".join(parts)
+
+
 def decode_inbox(data: bytes, expect_to: int | None = None,
                  check_content: bool = True) -> dict[str, Any]:
     """Decode and check an inbox. check_content=False skips the per-detection and

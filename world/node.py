@@ -220,8 +220,8 @@ def run(cfg: WorldNodeConfig) -> int:
                 break
             tick_now[0] = k
             alive = live()
-            for i, msg in world.inboxes(sorted(alive)).items():
-                pubs[i].put(encode(msg))
+            for i, data in world.inbox_bytes(sorted(alive)).items():
+                pubs[i].put(data)
                 counters.sent += 1
             if period is None:
                 mail.wait_all(k, alive, live, time.monotonic() + LOCKSTEP_DEADLINE_S)

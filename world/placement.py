@@ -9,6 +9,7 @@ import numpy as np
 from world.sensing import is_connected
 
 AREA_M = 30.0  # side of the square the robots start in: the paper's figure (11 robots, 30 m x 30 m)
+LEADER_MARGIN_M = 5.0  # for N > 51 the square grows to keep the leader this far inside it
 MIN_START_GAP_M = 1.0  # robots start at least this far apart
 MAX_ATTEMPTS = 1000
 
@@ -22,10 +23,16 @@ def leader_start(n: int) -> tuple[float, float]:
     return ((n - 1) / 2.0, (n - 1) / 2.0)
 
 
+def area_for(n: int) -> float:
+    """Side of the start square: 30 m (the paper's figure) while the leader's start
+    ((N-1)/2, (N-1)/2) lies 5 m inside it, larger beyond (N > 51)."""
+    return max(AREA_M, (n - 1) / 2.0 + LEADER_MARGIN_M)
+
+
 def place(
     n: int,
     rng: np.random.Generator,
-    area_m: float = AREA_M,
+    area_m: float | None = None,
     range_m: float = 10.0,
     min_gap_m: float = MIN_START_GAP_M,
 ) -> np.ndarray:
@@ -35,6 +42,7 @@ def place(
     """
     if n < 1:
         raise ValueError(f"need at least one robot, got {n}")
+    area_m = area_for(n) if area_m is None else area_m
     lx, ly = leader_start(n)
     for _ in range(MAX_ATTEMPTS):
         poses = np.zeros((n, 3))

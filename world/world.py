@@ -1,6 +1,6 @@
 """The world: ground-truth poses, what each robot may receive, and one integration step.
 
-`World.inboxes()` builds tick k's inbox for every live robot from the poses at k and the
+`World.inbox_bytes()` builds tick k's inbox for every live robot from the poses at k and the
 broadcasts received at k-1 (a broadcast reaches robots one tick after it was sent, as on a
 real radio); `World.apply(outboxes)` stores the broadcasts and integrates eq. (1) once.
 """
@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from wire.messages import inbox_message
+from wire.messages import encode, encode_inbox
 from world import kinematics, placement, sensing
 from world.kinematics import DT_S, Limits
 from world.sensing import SensorConfig
@@ -27,7 +27,7 @@ class WorldConfig:
     dt_s: float = DT_S
     limits: Limits = field(default_factory=Limits)
     sensor: SensorConfig = field(default_factory=SensorConfig)
-    area_m: float = placement.AREA_M
+    area_m: float | None = None  # None: placement.area_for(n_robots)
 
     def __post_init__(self) -> None:
         if self.n_robots < 1:
@@ -58,15 +58,17 @@ class World:
     def detections(self) -> list[list[sensing.Detection]]:
         return sensing.detections(self.poses, self.ids, self.cfg.sensor, self.rng, self.present)
 
-    def inboxes(self, to: list[int] | None = None) -> dict[int, dict[str, Any]]:
-        """Tick k's inbox message for each id in `to` (default: every present robot)."""
+    def inbox_bytes(self, to: list[int] | None = None) -> dict[int, bytes]:
+        """Tick k's encoded inbox for each id in `to` (default: every robot): its detections
+        and the broadcasts of exactly the robots it senses, each broadcast encoded once."""
         dets = self.detections()
+        bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
         out = {}
         for i in self.ids if to is None else to:
             det = [[j, r, b] for j, r, b in dets[i]]
-            bc = [[j, self.broadcasts[j]] for j, _, _ in dets[i] if j in self.broadcasts]
-            out[i] = inbox_message(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
-                                   det, bc)
+            ids = [j for j, _, _ in dets[i] if j in bc_bytes]
+            out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
+                                  det, ids, bc_bytes)
         return out
 
     def apply(self, outboxes: dict[int, dict[str, Any]]) -> None:
