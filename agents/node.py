@@ -76,7 +76,7 @@ def run(cfg: NodeConfig) -> int:
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
     pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
                                     congestion_control=zenoh.CongestionControl.BLOCK,
-                                    express=True)
+                                    express=False)  # batching is faster (docs/performance.md)
     sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id),
                                      lambda s: inbox_q.put(s.payload.to_bytes()))
 

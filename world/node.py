@@ -30,6 +30,7 @@ from world.world import World, WorldConfig
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
 STATUS_EVERY_TICKS = 10
+EXPRESS = False  # express=True costs ~100 us per put (no batching): N = 21 no-op 170 -> 250 t/s
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,7 @@ def run(cfg: WorldNodeConfig) -> int:
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
     block = zenoh.CongestionControl.BLOCK
     pubs = {i: session.declare_publisher(keys.robot_in(cfg.run, i), congestion_control=block,
-                                         express=True) for i in world.ids}
+                                         express=EXPRESS) for i in world.ids}
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
     status_pub = session.declare_publisher(keys.world_status(cfg.run), congestion_control=block)
     subs = [
