@@ -33,13 +33,16 @@ class RunLog:
         self.targets: dict[int, int | None] = {}
         self.sides: dict[int, int] = {}
         self.out_dir = out_dir
-        self._robots_f = self._swarm_f = None
+        self._robots_f = self._swarm_f = self._poses_f = None
         if out_dir is not None:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._robots_f = open(out_dir / "robots.csv", "w", newline="")  # noqa: SIM115
             self._swarm_f = open(out_dir / "swarm.csv", "w", newline="")  # noqa: SIM115
             self._robots = csv.writer(self._robots_f)
             self._swarm = csv.writer(self._swarm_f)
+            self._poses_f = open(out_dir / "poses.csv", "w", newline="")  # noqa: SIM115
+            self._poses = csv.writer(self._poses_f)
+            self._poses.writerow(["step", "id", "x", "y", "theta"])
             self._robots.writerow(["step", "id", "target", "side", "ex", "ey", "eth", "err",
                                    "v", "w", *GAIN_COLS, "fbest", "fmean"])
             self._swarm.writerow(["step", "mean_err", "untracked", "min_sep"])
@@ -78,11 +81,13 @@ class RunLog:
         self.untracked.append(untracked)
         if self._swarm_f is not None:
             self._swarm.writerow([step, f"{mean:.6g}", untracked, f"{sep:.6g}"])
+            self._poses.writerows([step, i, f"{p[0]:.4f}", f"{p[1]:.4f}", f"{p[2]:.4f}"]
+                                  for i, p in enumerate(poses.tolist()))
         return mean
 
     def close_series(self, final_poses: np.ndarray, present: np.ndarray | None = None) -> None:
         self.min_sep = min(self.min_sep, min_separation(final_poses, present))
-        for f in (self._robots_f, self._swarm_f):
+        for f in (self._robots_f, self._swarm_f, self._poses_f):
             if f is not None:
                 f.close()
 
