@@ -28,8 +28,9 @@ NAIVE_FIXED_GAINS = (0.5, 0.0, 0.0, 0.5, 0.0, 0.0, 0.5, 0.0, 0.0)  # a plain P c
 VEL_FILTER_ALPHA = 0.3  # EMA weight of a new slot-velocity sample
 VEL_WARMUP_SAMPLES = 10  # samples before the slot-velocity estimate is trusted
 HEADING_GAIN = 2.0
-REAPPROACH_AHEAD_M = 0.15  # past the slot by more than this, with the slot (nearly) still:
-SLOT_STILL_MPS = 0.05  # ... the robot cannot back up (v >= 0), so it circles back behind it
+REAPPROACH_AHEAD_M = 0.15  # past the slot by more than this, with the slot slow (it jitters
+SLOT_STILL_MPS = 0.15  # when its robot is jostled; cruising is 0.25 m/s): the robot cannot
+# back up (v >= 0), so after STILL_TICKS of that it circles back behind the slot
 STILL_TICKS = 30  # ... for 3 s in a row (a slot pausing for a jam is not a stopped swarm)
 REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slot
 REAPPROACH_DONE_M = 0.15
@@ -269,9 +270,9 @@ class Robot:
         """Past a slot that stands still: the PID (v >= 0) could never get back to it."""
         slow = (self.vel_est.samples >= VEL_WARMUP_SAMPLES
                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
-        self.still_ticks = self.still_ticks + 1 if slow else 0
-        if not self.reapproach and e[0] < -REAPPROACH_AHEAD_M and \
-                self.still_ticks >= STILL_TICKS:
+        stuck = slow and e[0] < -REAPPROACH_AHEAD_M
+        self.still_ticks = self.still_ticks + 1 if stuck else 0
+        if not self.reapproach and self.still_ticks >= STILL_TICKS:
             self.reapproach = True
         return self.reapproach
 
