@@ -66,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             a0, b0 = final[int(f)], final[t]
             ax.plot([a0[0], b0[0]], [a0[1], b0[1]], ":", color="k", lw=0.8)
     ax.set_aspect("equal")
-    ax.set_title(f"N = {s['n_robots']}, seed {s['seed']}, {s['route']}: trajectories and "
-                 "final V (black: leader, blue: left wing, red: right)")
+    ax.set_title(f"N = {s['n_robots']}, seed {s['seed']}, {s['route']}: trajectories, final V\n"
+                 "(black: leader, blue: left wing, red: right wing)")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax2 = fig.add_subplot(2, 3, (2, 3))
