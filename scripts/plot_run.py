@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax2 = fig.add_subplot(2, 3, (2, 3))
-    for i, pts in err.items():
+    for pts in err.values():
         ks, es = zip(*pts, strict=True)
         ax2.plot([k * s["dt_s"] for k in ks], es, lw=0.6)
     ax2.set_yscale("log")

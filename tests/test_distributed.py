@@ -49,8 +49,14 @@ def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
     assert not any(alive(p["pid"]) for p in procs)
 
 
-def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path):  # type: ignore[no-untyped-def]
-    world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
+def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path,  # type: ignore[no-untyped-def]
+                         config_file: bool = False):
+    bus = ["--connect", ep]
+    if config_file:  # a standard Zenoh JSON5 config instead of --connect
+        cfg = out / "zenoh.json5"
+        cfg.write_text('{ mode: "client", connect: { endpoints: ["' + ep + '"] } }')
+        bus = ["--zenoh-config", str(cfg)]
+    world = start("launcher.cli", "world", "--run", run, *bus, "--n", str(n),
                   "--steps", str(steps), "--seed", "3", "--out", str(out), "--quiet")
     robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
                    f"0-{n - 1}", "--seed", "3")
@@ -182,3 +188,53 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path: Path) -> None:
         assert s["interrupted"] and s["steps"] > 0
     finally:
         stop([p])
+
+
+def test_two_runs_at_once_do_not_meet(tmp_path: Path) -> None:
+    ps = [start("launcher.cli", "spawn", "--n", "3", "--steps", "300", "--seed", str(i),
+                "--out", str(tmp_path / str(i)), "--quiet") for i in (1, 2)]
+    try:
+        assert [p.wait(timeout=120) for p in ps] == [0, 0]
+    finally:
+        stop(ps)
+    for i in (1, 2):
+        s = json.loads((tmp_path / str(i) / "summary.json").read_text())
+        m = s["messages"]
+        assert m["delivered"] == m["sent"] == 900 and m["invalid"] == m["late"] == 0
+        ref = run_inprocess(RunConfig(3, 300, i), None)
+        assert s["final_poses"] == ref["final_poses"]
+
+
+def test_realtime_mode_ticks_on_the_wall_clock(tmp_path: Path) -> None:
+    rc, s = spawn(tmp_path, "--n", "3", "--steps", "30", "--rate", "10")
+    assert rc == 0 and s["clock"] == "realtime 10.0 Hz" and s["steps"] == 30
+    assert 2.5 <= s["timing"]["wall_s"] <= 6.0  # 30 ticks at 10 Hz: 3 s
+    m = s["messages"]
+    assert m["late_ticks"] <= 3 and m["delivered"] + m["missed"] >= 3 * 30 - 3
+
+
+def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "600", "--out", str(tmp_path),
+              "--quiet")
+    try:
+        wait_until(lambda: len(descendants(p.pid)) == 7, 30, "world, zygote and 5 robots")
+        zygote = next(k for k in descendants(p.pid)
+                      if b"agents.zygote" in Path(f"/proc/{k}/cmdline").read_bytes()
+                      and len(descendants(k)) == 5)
+        victim = sorted(descendants(zygote))[3]
+        csv = tmp_path / "swarm.csv"
+        wait_until(lambda: csv.exists() and csv.stat().st_size > 2000, 30, "some ticks")
+        os.kill(victim, signal.SIGKILL)
+        assert p.wait(timeout=120) == 1  # the run finished, and says a robot died
+    finally:
+        stop([p])
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["steps"] == 600 and not s["interrupted"]
+    assert any(e["event"] == "down" for e in s["liveliness_events"])
+    dead = [q for q in s["processes"] if q["pid"] == victim]
+    assert dead and dead[0].get("signal") == "SIGKILL"
+    assert s["unexpected_exits"]
+    assert s["messages"]["missed"] > 0

@@ -80,6 +80,9 @@ class Mailbox:
                 self.c.invalid += 1
                 reason = str(exc).split(":")[0][:60]
                 self.c.invalid_reasons[reason] = self.c.invalid_reasons.get(reason, 0) + 1
+                first = self.c.invalid_reasons[reason] == 1
+            if first:  # log each kind once; the counts are in summary.json
+                print(f"world: dropped a message on {key}: {exc}", file=sys.stderr)
             return
         with self.cond:
             if out["tick"] <= self.integrated:
