@@ -121,9 +121,11 @@ class BsoOs:
         r = rng.random()
         return r * self.pop[a] + (1.0 - r) * self.pop[b]
 
-    def propose(self) -> tuple[np.ndarray, int]:
-        """Algorithm 2 + eq. (16): a new candidate (clamped) and the index it competes with."""
-        order = np.argsort(self.fit, kind="stable")
+    def propose(self, order: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """Algorithm 2 + eq. (16): a new candidate (clamped) and the index it competes with.
+        `order`: the population sorted by fitness, if the caller has it already."""
+        if order is None:
+            order = np.argsort(self.fit, kind="stable")
         elites, normals = order[: self.cfg.n_elite], order[self.cfg.n_elite :]
         members = elites if self.rng.random() < self.cfg.p_e else normals
         base = self._pick(members)
@@ -153,7 +155,8 @@ class BsoOs:
         every comparison is between fitnesses measured on the same state (online use).
         """
         disrupted = self._disrupt() if self.asks % self.gen_size == 0 else None
-        proposals = [self.propose() for _ in range(candidates)]
+        order = np.argsort(self.fit, kind="stable")  # clusters: once for all candidates
+        proposals = [self.propose(order) for _ in range(candidates)]
         cands = np.vstack([c for c, _ in proposals])
         if reevaluate:
             f = np.asarray(evaluate(np.vstack([self.pop, cands])), dtype=float)

@@ -20,8 +20,7 @@ at most one follower per target and wing once claims are visible, so each wing i
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from agents.geometry import LEFT, NO_SIDE, RIGHT
 
@@ -36,9 +35,10 @@ BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this 
 CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
 
 
-@dataclass(frozen=True)
-class Seen:
-    """One sensed robot: detection plus its last broadcast (None for a silent body)."""
+class Seen(NamedTuple):
+    """One sensed robot: detection plus its last broadcast (None for a silent body).
+    A NamedTuple: robots build one per neighbour per tick, and it is 3x cheaper to make
+    than a frozen dataclass."""
 
     id: int
     range_m: float
@@ -91,23 +91,25 @@ def along(seen: Seen, own_heading: float, leader_heading: float) -> float:
     return dx * math.cos(leader_heading) + dy * math.sin(leader_heading)
 
 
-def taken_by_other(cand: Seen, me: int, side: int, neighbours: list[Seen],
+def claims_of(me: int, side: int, neighbours: list[Seen]) -> dict[int, list[tuple[float, int]]]:
+    """{target id: [(distance, follower id), ...]} broadcast by the neighbours of my wing."""
+    out: dict[int, list[tuple[float, int]]] = {}
+    for s in neighbours:
+        bc = s.bc
+        if bc is not None and s.id != me and bc["side"] == side and bc["target"] >= 0:
+            out.setdefault(bc["target"], []).append((bc["tdist"], s.id))
+    return out
+
+
+def taken_by_other(cand: Seen, me: int, claims: dict[int, list[tuple[float, int]]],
                    current: int | None) -> bool:
     """A neighbour of my wing follows `cand` and keeps it against me: if I follow `cand`
     too, the smaller (distance, id) keeps it; if I do not yet, I must be closer by
     CLAIM_MARGIN_M to take it (the incumbent's advantage, so claims do not churn)."""
-    margin = 0.0 if cand.id == current else CLAIM_MARGIN_M
-    for s in neighbours:
-        bc = s.bc
-        if (bc is None or s.id == me or bc.get("side") != side
-                or bc.get("target") != cand.id):
-            continue
-        if margin == 0.0:
-            if (bc["tdist"], s.id) < (cand.range_m, me):
-                return True
-        elif bc["tdist"] < cand.range_m + margin:
-            return True
-    return False
+    rivals = claims.get(cand.id, ())
+    if cand.id == current:
+        return any((d, i) < (cand.range_m, me) for d, i in rivals)
+    return any(d < cand.range_m + CLAIM_MARGIN_M for d, _ in rivals)
 
 
 def select_target(
@@ -125,7 +127,8 @@ def select_target(
         and along(s, own_heading, leader_heading) > (
             KEEP_AHEAD_M if s.id == current else AHEAD_MARGIN_M)
     ]
-    cands = [s for s in ahead if not taken_by_other(s, me, side, neighbours, current)]
+    claims = claims_of(me, side, neighbours) if ahead else {}
+    cands = [s for s in ahead if not taken_by_other(s, me, claims, current)]
     if not cands:
         return None
     best = min(cands, key=lambda s: (s.range_m, s.id))
