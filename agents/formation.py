@@ -212,9 +212,8 @@ def flock_reference(neighbours: list[Seen],
         return None
     cx = sum(s.range_m * math.cos(s.bearing_rad) for s in talking) / len(talking)
     cy = sum(s.range_m * math.sin(s.bearing_rad) for s in talking) / len(talking)
-    sx = sum(math.sin(s.bc["heading"]) for s in talking)  # type: ignore[index]
-    cxh = sum(math.cos(s.bc["heading"]) for s in talking)  # type: ignore[index]
-    return (cx, cy, math.atan2(sx, cxh))
+    headings = [float(s.bc["heading"]) for s in talking if s.bc is not None]
+    return (cx, cy, math.atan2(sum(map(math.sin, headings)), sum(map(math.cos, headings))))
 
 
 __all__ = ["LEFT", "RIGHT", "NO_SIDE", "Seen", "select_target", "side_from_leader"]

@@ -316,7 +316,7 @@ class Robot:
         tracking = self.last_error is not None
         gains = self.gains
         tel: dict[str, Any] = {
-            "e": list(self.last_error) if tracking else None,
+            "e": None if self.last_error is None else list(self.last_error),
             "gains": [float(g) for g in gains] if (tracking and gains is not None) else None,
             "fbest": self.tuner.best_f if (tracking and self.tuner and self.tuner.started)
             else None,

@@ -14,6 +14,7 @@ fitness goes stale. Gains live normalised in [0, 1]^9 and are scaled to `GainBou
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -150,7 +151,7 @@ class OnlineTuner:
         self.applied: np.ndarray | None = None  # normalised gains in use
         self.mean_f = float("nan")
 
-    def _fitness(self, st: TrackState) -> callable:  # type: ignore[valid-type]
+    def _fitness(self, st: TrackState) -> Callable[[np.ndarray], np.ndarray]:
         cfg = self.cfg
 
         def evaluate(unit: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ class WireError(ValueError):
     """A message that is malformed, of another schema, out of range or not finite."""
 
 
-def encode(msg: dict[str, Any]) -> bytes:
+def encode(msg: Any) -> bytes:
     return msgpack.packb(msg, use_bin_type=True)
 
 

@@ -233,9 +233,9 @@ def run(cfg: WorldNodeConfig) -> int:
                 next_tick += period
                 time.sleep(max(0.0, next_tick - time.monotonic()))
             outs = mail.take(k, realtime=period is not None)
-            missing = len(alive - {i for i, o in outs.items() if o["tick"] == k})
-            counters.missed += missing
-            counters.late_ticks += missing > 0
+            n_missing = len(alive - {i for i, o in outs.items() if o["tick"] == k})
+            counters.missed += n_missing
+            counters.late_ticks += n_missing > 0
             err = log.record(k, world.poses, outs)
             truth_pub.put(encode({"tick": k, "poses": world.poses.tolist(),
                                   "alive": sorted(alive)}))
