@@ -51,8 +51,8 @@ class TunerConfig:
     slope_k: float = 20.0  # logsig slope, scaled with T (T/10) so each cycle decays
     step_scale: float = 0.2  # xi in normalised-gain units
     horizon_steps: int = 20  # rollout length (2 s at dt = 0.1 s); 1 s is too short (method.md)
-    update_every: int = 3  # control steps per tuning update ...
-    candidates_per_update: int = 3  # ... each scoring this many candidates: one per step
+    update_every: int = 6  # control steps per tuning update ...
+    candidates_per_update: int = 6  # ... each scoring this many candidates: one per step
     theta_weight: float = 0.1  # weight of e_theta^2 against e_x^2 + e_y^2 (m^2 per rad^2)
     velocity_weight: float = 0.5  # weight of |v_robot - v_slot|^2 (s^2): damps stop-and-go
     disturbance: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m, m, rad

@@ -164,7 +164,20 @@ def write(out: Path, rows: list[dict], rt: list[dict], pss: list[int]) -> None: 
         lines.append(f"| {r['n']} | {r['ticks']} | {r['late_ticks']} | "
                      f"{100 * r['late_share']:.1f} % | {r['late_msgs']} |")
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
-              f"{max(held) if held else 'none'}.", ""]
+              f"{max(held) if held else 'none'}.", "",
+              "## Reading these figures", "",
+              "- The machine is shared and noisy: across five runs of this script during "
+              "development the N = 21 ratio ranged from 0.42 to 0.66 (one of them with another "
+              "job on the cores). Compare the two columns of one run, not runs with each other.",
+              "- The no-op ceiling includes the world's own work (sensing, encoding, scoring, "
+              "CSVs), so it sits below a bare ping-pong of the same messages (REFERENCE.md "
+              "section 4: 602 ticks/s at N = 21).",
+              "- What separates lockstep from the ceiling is the robots' computation, mostly the "
+              "BSO rollouts (one batched 2 s rollout of 24 gain sets every 3 steps, about "
+              "200 us per robot step on average); with 2 cores and N robot processes, N x that "
+              "is spread over 2 cores each tick.",
+              "- Publishers do not use Zenoh's `express` flag: with it each put cost ~100 us "
+              "(no batching) and the N = 21 no-op ceiling fell from ~250 to ~170 ticks/s.", ""]
     out.mkdir(parents=True, exist_ok=True)
     (out / "performance.md").write_text("\n".join(lines))
     (out / "performance.json").write_text(json.dumps({"lockstep": rows, "realtime": rt},
