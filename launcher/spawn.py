@@ -305,7 +305,13 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         return 130
-    if world_rc != 0 or sup.unexpected:
+    if world_rc != 0:
+        print(f"launcher: the world process ended with {world_rc}; outputs in {cfg.out}/",
+              file=sys.stderr)
+        return 1
+    if sup.unexpected:
+        print(f"launcher: {len(sup.unexpected)} robot process(es) died during the run; "
+              f"summary in {path}", file=sys.stderr)
         return 1
     err = summary.get("mean_error_m")
     print(f"mean error {err if err is None else round(err, 4)} m, convergence step "
