@@ -166,15 +166,17 @@ def write(out: Path, rows: list[dict], rt: list[dict], pss: list[int]) -> None: 
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
               f"{max(held) if held else 'none'}.", "",
               "## Reading these figures", "",
-              "- The machine is shared and noisy: across five runs of this script during "
-              "development the N = 21 ratio ranged from 0.42 to 0.66 (one of them with another "
-              "job on the cores). Compare the two columns of one run, not runs with each other.",
+              "- The machine is shared and noisy: during development the no-op ceiling at N = 21 "
+              "moved between 175 and 250 ticks/s from run to run, and the N = 21 ratio between "
+              "0.38 and 0.58 in clean runs (0.58 with the tuner updating every 6 steps; "
+              "0.38-0.56 when it updated every 3). "
+              "Compare the two columns of one run, not runs with each other.",
               "- The no-op ceiling includes the world's own work (sensing, encoding, scoring, "
               "CSVs), so it sits below a bare ping-pong of the same messages (REFERENCE.md "
               "section 4: 602 ticks/s at N = 21).",
               "- What separates lockstep from the ceiling is the robots' computation, mostly the "
-              "BSO rollouts (one batched 2 s rollout of 24 gain sets every 3 steps, about "
-              "200 us per robot step on average); with 2 cores and N robot processes, N x that "
+              "BSO rollouts (one batched 2 s rollout of 27 gain sets every 6 steps, about "
+              "100 us per robot step on average); with 2 cores and N robot processes, N x that "
               "is spread over 2 cores each tick.",
               "- Publishers do not use Zenoh's `express` flag: with it each put cost ~100 us "
               "(no batching) and the N = 21 no-op ceiling fell from ~250 to ~170 ticks/s.", ""]
