@@ -32,7 +32,8 @@ JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
 WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
 WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
-CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
+CLAIM_MARGIN_M = 0.3
+FLOCK_SPACING_M = 1.5  # flocking: a robot stops this far short of its neighbours' centroid  # to take a robot another follows, be closer than that follower by this
 
 
 class Seen(NamedTuple):
@@ -206,14 +207,19 @@ def _around_leader(leader: tuple[float, float], leader_heading: float, side: int
 def flock_reference(neighbours: list[Seen],
                     own_heading: float) -> tuple[float, float, float] | None:
     """Flocking mode: (x, y) of the centroid of the neighbours that broadcast, in this robot's
-    frame, and the circular mean of their headings (absolute). None if nobody broadcasts."""
+    frame, pulled in only to FLOCK_SPACING_M of it (a reference on the centroid itself packs
+    the flock against anti-collision and it jams), and the circular mean of their headings
+    (absolute). None if nobody broadcasts."""
     talking = [s for s in neighbours if s.bc is not None]
     if not talking:
         return None
     cx = sum(s.range_m * math.cos(s.bearing_rad) for s in talking) / len(talking)
     cy = sum(s.range_m * math.sin(s.bearing_rad) for s in talking) / len(talking)
+    d = math.hypot(cx, cy)
+    pull = max(0.0, 1.0 - FLOCK_SPACING_M / d) if d > 0 else 0.0  # stop short of the centroid
     headings = [float(s.bc["heading"]) for s in talking if s.bc is not None]
-    return (cx, cy, math.atan2(sum(map(math.sin, headings)), sum(map(math.cos, headings))))
+    return (pull * cx, pull * cy,
+            math.atan2(sum(map(math.sin, headings)), sum(map(math.cos, headings))))
 
 
 __all__ = ["LEFT", "RIGHT", "NO_SIDE", "Seen", "select_target", "side_from_leader"]

@@ -67,3 +67,22 @@ def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_flocking_mode_aggregates_without_collisions(tmp_path: Path) -> None:
+    import csv
+
+    import numpy as np
+
+    s = simulate(tmp_path, "--n", "7", "--steps", "600", "--seed", "1", "--behaviour",
+                 "flocking")
+    assert s["behaviour"] == "flocking" and s["min_separation_m"] >= 0.5
+    with open(tmp_path / "poses.csv") as f:
+        rows = list(csv.DictReader(f))
+
+    def spread(step: str) -> float:
+        p = np.array([[float(r["x"]), float(r["y"])] for r in rows
+                      if r["step"] == step and r["id"] != "0"])
+        return float(np.max(np.hypot(*(p - p.mean(axis=0)).T)))
+
+    assert spread("599") < 0.3 * spread("0")  # the followers gather (11.8 m -> 1.3 m)
