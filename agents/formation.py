@@ -32,8 +32,8 @@ JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
 WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
 WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
-CLAIM_MARGIN_M = 0.3
-FLOCK_SPACING_M = 1.5  # flocking: a robot stops this far short of its neighbours' centroid  # to take a robot another follows, be closer than that follower by this
+CLAIM_MARGIN_M = 0.3  # to take a robot another follows, be closer than that follower by this
+FLOCK_SPACING_M = 1.5  # flocking: a robot stops this far short of its neighbours' centroid
 
 
 class Seen(NamedTuple):
