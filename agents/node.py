@@ -10,6 +10,7 @@ after `--idle-timeout` seconds without an inbox. A malformed inbox is counted an
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import queue
 import sys
@@ -81,7 +82,11 @@ def run(cfg: NodeConfig) -> int:
                                      lambda s: inbox_q.put(s.payload.to_bytes()))
 
     def on_status(sample: zenoh.Sample) -> None:
-        if sample.payload.to_bytes().startswith(b'{"event": "done"'):
+        try:
+            event = json.loads(sample.payload.to_bytes()).get("event")
+        except (ValueError, AttributeError):
+            return
+        if event in ("done", "failed"):
             stop.set()
             inbox_q.put(None)
 

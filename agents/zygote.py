@@ -32,7 +32,6 @@ from wire.proc import die_with_parent
 def _child(argv: list[str], zygote_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGCHLD, signal.SIG_DFL)
     devnull = os.open(os.devnull, os.O_RDWR)
     os.dup2(devnull, 0)
     os.dup2(devnull, 1)  # stdout is the zygote's report channel: not the robot's
@@ -40,7 +39,11 @@ def _child(argv: list[str], zygote_pid: int) -> None:
     try:
         code = agents.node.main([*argv, "--parent-pid", str(zygote_pid)])
     except SystemExit as exc:
-        code = int(exc.code or 0)
+        if isinstance(exc.code, int) or exc.code is None:
+            code = exc.code or 0
+        else:
+            print(exc.code, file=sys.stderr)
+            code = 1
     except BaseException:  # noqa: BLE001 - report, never fall back into the zygote loop
         import traceback
 

@@ -75,8 +75,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     bar.close()
     conv = summary["convergence_step"]
     err = summary["mean_error_m"]
+    sep = summary["min_separation_m"]
     print(f"mean error {err if err is None else round(err, 4)} m, convergence step {conv}, "
-          f"min separation {summary['min_separation_m']:.3f} m, valid V {summary['valid_v']}, "
+          f"min separation {'-' if sep is None else f'{sep:.3f}'} m, "
+          f"valid V {summary['valid_v']}, "
           f"{summary['timing']['steps_per_s']:.0f} steps/s")
     print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv)")
     return 0

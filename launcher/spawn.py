@@ -76,7 +76,10 @@ class Zygote:
     def _read(self) -> None:
         assert self.proc.stdout is not None
         for line in self.proc.stdout:
-            msg = json.loads(line)
+            try:
+                msg = json.loads(line)
+            except ValueError:
+                continue
             if "started" in msg:
                 self.started.put((msg["started"], msg["pid"]))
             elif "exited" in msg:
@@ -86,6 +89,10 @@ class Zygote:
                         self.early[msg["exited"]] = msg["code"]
                     else:
                         fp.exited(msg["code"])
+        with self.lock:  # the zygote is gone: so are its children (parent-death signal)
+            for fp in self.procs.values():
+                if fp.returncode is None:
+                    fp.exited(-signal.SIGKILL)
 
     def spawn(self, rid: int, argv: list[str]) -> None:
         assert self.proc.stdin is not None
@@ -137,7 +144,10 @@ class Child:
         if rc is None:
             d["exit"] = None
         elif rc < 0:
-            d["signal"] = signal.Signals(-rc).name
+            try:
+                d["signal"] = signal.Signals(-rc).name
+            except ValueError:
+                d["signal"] = f"SIG{-rc}"
         else:
             d["exit_code"] = rc
         return d
@@ -227,7 +237,10 @@ class Supervisor:
                 ch.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 ch.proc.kill()
-                ch.proc.wait(timeout=STOP_GRACE_S)
+                try:
+                    ch.proc.wait(timeout=STOP_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    print(f"launcher: pid {ch.proc.pid} did not end", file=sys.stderr)
         zyg = getattr(self, "zygote", None)
         if zyg is not None:
             try:
@@ -281,9 +294,16 @@ def spawn(cfg: SpawnConfig) -> int:
         interrupted = True
         print("\nlauncher: interrupted, stopping every process", file=sys.stderr)
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not cut cleanup
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         bar.close()
         sup.to(Phase.STOPPING)
-        world_rc = sup.world().proc.wait() if not interrupted else None
+        world_rc = None
+        if sup.children and not interrupted:
+            try:
+                world_rc = sup.world().proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                world_rc = None
         sup.check_children()
         time.sleep(0.3)  # robots leave on the world's "done"
         sup.stop_all()
@@ -314,9 +334,10 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
               f"summary in {path}", file=sys.stderr)
         return 1
     err = summary.get("mean_error_m")
+    sep = summary.get("min_separation_m")
     print(f"mean error {err if err is None else round(err, 4)} m, convergence step "
           f"{summary.get('convergence_step')}, min separation "
-          f"{summary.get('min_separation_m', float('nan')):.3f} m, valid V "
+          f"{'-' if sep is None else f'{sep:.3f}'} m, valid V "
           f"{summary.get('valid_v')}, {summary['timing']['steps_per_s']:.0f} ticks/s")
     print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv)")
     return 0

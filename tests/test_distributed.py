@@ -126,20 +126,32 @@ def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
     inbox = {"to": 4, "seq": 0, "tick": 10**6, "t": 0.0, "heading": 0.0, "det": [], "bc": []}
     wrong_id = encode(outbox_message(other.step(inbox)))  # robot 4's outbox, sent on 3's key
     bad = [*HOSTILE, wrong_id]
+    far = Robot(3, make_config(), 3, leader=False).step({**inbox, "to": 3})
+    far_tick = encode(outbox_message(far))  # robot 3's own key, tick 10**6 ahead
+    half_relay = outbox_message({**far, "tick": 1})
+    half_relay["bc"] = {**half_relay["bc"], "lh": 0.5, "lx": None}  # would crash a relay
+    foreign = outbox_message({**far, "id": 50})  # an id beyond n, on its own key
     with router() as (s, ep):
         world, robots = run_world_and_robots(ep, run, n, steps, tmp_path)
         import zenoh
 
-        pub = s.declare_publisher(keys.robot_out(run, 3),
-                                  congestion_control=zenoh.CongestionControl.BLOCK)
+        block = zenoh.CongestionControl.BLOCK
+        pub = s.declare_publisher(keys.robot_out(run, 3), congestion_control=block)
         sent = 0
         try:
             wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
+            pub50 = s.declare_publisher(keys.robot_out(run, 50), congestion_control=block)
+            odd = s.declare_publisher(f"bso/{run}/robot/03/out", congestion_control=block)
             for _ in range(10):
-                for b in bad:
+                for b in [*bad, far_tick, encode(half_relay)]:
                     pub.put(b)
                     sent += 1
+                pub50.put(encode(foreign))
+                odd.put(encode(outbox_message({**far, "tick": 2})))
+                sent += 2
                 time.sleep(0.02)
+            pub50.undeclare()
+            odd.undeclare()
             assert world.wait(timeout=120) == 0
             assert robots.wait(timeout=30) == 0
         finally:
@@ -210,7 +222,7 @@ def test_realtime_mode_ticks_on_the_wall_clock(tmp_path: Path) -> None:
     assert rc == 0 and s["clock"] == "realtime 10.0 Hz" and s["steps"] == 30
     assert 2.5 <= s["timing"]["wall_s"] <= 6.0  # 30 ticks at 10 Hz: 3 s
     m = s["messages"]
-    assert m["late_ticks"] <= 3 and m["delivered"] + m["missed"] >= 3 * 30 - 3
+    assert m["late_ticks"] <= 3 and m["delivered"] >= 3 * 30 - 3
 
 
 def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> None:
@@ -237,4 +249,4 @@ def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> 
     dead = [q for q in s["processes"] if q["pid"] == victim]
     assert dead and dead[0].get("signal") == "SIGKILL"
     assert s["unexpected_exits"]
-    assert s["messages"]["missed"] > 0
+    assert s["messages"]["delivered"] < 5 * 600  # the victim stopped answering

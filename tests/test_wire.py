@@ -87,8 +87,43 @@ def test_oversized_rejected_before_parsing() -> None:
 
 
 def test_integer_map_keys_rejected() -> None:
+    msg = {**outbox(), 1: 2}  # a valid outbox plus one integer key
+    with pytest.raises(WireError, match="not msgpack"):
+        decode_outbox(msgpack.packb(msg))
+
+
+@pytest.mark.parametrize("over", [
+    {"lh": 0.5, "lx": None},  # relayed leader info must come whole (a robot indexes it)
+    {"lh": None, "lseq": 5, "lx": None, "ly": None},
+    {"lh": 0.5, "lseq": -1},
+])
+def test_inconsistent_relay_rejected(over: dict) -> None:  # type: ignore[type-arg]
     with pytest.raises(WireError):
-        decode_outbox(msgpack.packb({1: 2}))
+        decode_outbox(encode(outbox(bc=bcast(**over))))
+
+
+msgpack_ints = st.integers(-(2**63), 2**64 - 1)  # what msgpack can carry at all
+field_values = st.one_of(st.none(), st.booleans(), msgpack_ints,
+                         st.floats(allow_nan=True), st.text(max_size=5),
+                         st.lists(msgpack_ints, max_size=3))
+
+
+@given(st.sampled_from(["id", "seq", "tick", "cmd", "bc", "tel"]), field_values)
+def test_mutated_outbox_fields_never_crash(name: str, value: object) -> None:
+    try:
+        decode_outbox(encode(outbox(**{name: value})))
+    except WireError:
+        pass
+
+
+@given(st.sampled_from(sorted(bcast())), field_values)
+def test_mutated_broadcast_fields_never_crash(name: str, value: object) -> None:
+    try:
+        out = decode_outbox(encode(outbox(bc=bcast(**{name: value}))))
+    except WireError:
+        return
+    bc = out["bc"]  # what got through is usable by a robot
+    assert isinstance(bc["heading"], float) and bc["side"] in (-1, 0, 1)
 
 
 @given(st.binary(max_size=600))

@@ -58,11 +58,18 @@ def alive_world(run: str) -> str:
     return f"{PREFIX}/{run}/alive/world"
 
 
-def robot_id_of(key: str) -> int | None:
-    """The <id> of bso/R/robot/<id>/... or bso/R/alive/robot/<id>; None if not a robot key."""
+def robot_id_of(key: str, run: str | None = None) -> int | None:
+    """The <id> of bso/R/robot/<id>/... or bso/R/alive/robot/<id> (of run R, if given), read
+    at its fixed position and only in canonical form ("3", not "03"); None otherwise."""
     parts = key.split("/")
-    try:
-        i = parts.index("robot")
-        return int(parts[i + 1])
-    except (ValueError, IndexError):
+    if len(parts) < 4 or parts[0] != PREFIX or (run is not None and parts[1] != run):
         return None
+    if parts[2] == "robot":
+        text = parts[3]
+    elif parts[2] == "alive" and len(parts) == 5 and parts[3] == "robot":
+        text = parts[4]
+    else:
+        return None
+    if not text.isdigit() or str(int(text)) != text:
+        return None
+    return int(text)

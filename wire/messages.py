@@ -127,6 +127,11 @@ def check_broadcast(bc: Any) -> dict[str, Any]:
             _bool(v, name)
         elif v not in ROLES:
             raise WireError("broadcast role unknown")
+    relayed = (bc["lh"], bc["lx"], bc["ly"])
+    if any(x is None for x in relayed) and not all(x is None for x in relayed):
+        raise WireError("lh, lx and ly must be all null or all numbers")
+    if (bc["lh"] is None) != (bc["lseq"] == -1):
+        raise WireError("lseq must be -1 exactly when lh is null")
     return bc
 
 
@@ -225,13 +230,12 @@ def decode_inbox(data: bytes, expect_to: int | None = None,
             raise WireError("a broadcast entry is [id, broadcast]")
         _int(e[0], "bc id", 0, MAX_ID)
         check_broadcast(e[1])
-    clean_det, clean_bc = det, bcs
     return {
         "to": to,
         "seq": _int(msg["seq"], "seq", 0, 2**62),
         "tick": _int(msg["tick"], "tick", 0, 2**62),
         "t": _float(msg["t"], "t", 0.0),
-        "heading": _float(msg["heading"], "heading", -4.0, 4.0),
-        "det": clean_det,
-        "bc": clean_bc,
+        "heading": _float(msg["heading"], "heading", -ANGLE_ABS, ANGLE_ABS),
+        "det": det,
+        "bc": bcs,
     }

@@ -61,10 +61,16 @@ class Counters:
     invalid_reasons: dict[str, int] = field(default_factory=dict)
 
 
-class Mailbox:
-    """Thread-safe store of the outboxes the zenoh callback thread receives."""
+TICK_WINDOW = 10  # an outbox for a tick beyond the current one + this is refused
 
-    def __init__(self, counters: Counters) -> None:
+
+class Mailbox:
+    """Thread-safe store of the outboxes the zenoh callback thread receives. Refused (counted
+    invalid): undecodable, an id outside 0..n-1 or not the one in its key, and ticks more
+    than TICK_WINDOW ahead (they would pile up and shadow the robot's real outboxes)."""
+
+    def __init__(self, counters: Counters, n: int, run: str) -> None:
+        self.n, self.run = n, run
         self.cond = threading.Condition()
         self.by_tick: dict[int, dict[int, dict[str, Any]]] = {}
         self.latest: dict[int, dict[str, Any]] = {}
@@ -72,9 +78,13 @@ class Mailbox:
         self.c = counters
 
     def on_sample(self, key: str, data: bytes) -> None:
-        rid = keys.robot_id_of(key)
+        rid = keys.robot_id_of(key, self.run)
         try:
+            if rid is None or rid >= self.n:
+                raise WireError(f"no robot of this run publishes on {key}")
             out = decode_outbox(data, expect_id=rid)
+            if out["tick"] > self.integrated + 1 + TICK_WINDOW:
+                raise WireError(f"tick {out['tick']} is too far ahead")
         except WireError as exc:
             with self.cond:
                 self.c.invalid += 1
@@ -106,14 +116,15 @@ class Mailbox:
                     return
                 self.cond.wait(timeout=min(left, 0.05))
 
-    def take(self, tick: int, realtime: bool) -> dict[int, dict[str, Any]]:
-        """The outboxes integrated at `tick`: exact-tick ones; in real-time mode a robot
-        without one keeps its latest earlier command (a late command applies next tick)."""
+    def take(self, tick: int, realtime: bool, alive: set[int]) -> dict[int, dict[str, Any]]:
+        """The outboxes integrated at `tick`: exact-tick ones; in real-time mode a live robot
+        without one keeps its latest earlier command for up to TICK_WINDOW ticks (a late
+        command applies next tick); a robot that is gone stands still and says nothing."""
         with self.cond:
             outs = self.by_tick.pop(tick, {})
             if realtime:
                 for i, out in self.latest.items():
-                    if i not in outs and out["tick"] < tick:
+                    if i not in outs and i in alive and tick - TICK_WINDOW <= out["tick"] < tick:
                         outs[i] = out
             self.c.delivered += sum(1 for o in outs.values() if o["tick"] == tick)
             self.integrated = tick
@@ -131,7 +142,7 @@ class Liveness:
         self.seen: set[int] = set()
 
     def on_sample(self, key: str, put: bool, tick: int) -> None:
-        rid = keys.robot_id_of(key)
+        rid = keys.robot_id_of(key)  # the subscription is already limited to this run
         if rid is None or not 0 <= rid < self.n:
             return
         with self.lock:
@@ -180,7 +191,7 @@ def run(cfg: WorldNodeConfig) -> int:
     robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning)
     world = World(WorldConfig(n_robots=cfg.n, dt_s=robot_cfg.dt_s), cfg.seed)
     counters = Counters()
-    mail = Mailbox(counters)
+    mail = Mailbox(counters, cfg.n, cfg.run)
     live = Liveness(cfg.n)
     tick_now = [0]
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
@@ -232,7 +243,7 @@ def run(cfg: WorldNodeConfig) -> int:
             else:
                 next_tick += period
                 time.sleep(max(0.0, next_tick - time.monotonic()))
-            outs = mail.take(k, realtime=period is not None)
+            outs = mail.take(k, realtime=period is not None, alive=live())
             n_missing = len(alive - {i for i, o in outs.items() if o["tick"] == k})
             counters.missed += n_missing
             counters.late_ticks += n_missing > 0
@@ -256,8 +267,10 @@ def run(cfg: WorldNodeConfig) -> int:
             world.poses,
             {"steps_per_s": ticks_done / wall if wall > 0 else 0.0, "wall_s": wall,
              "ready_s": ready_s})
-        summary["messages"] = asdict(counters)
-        summary["liveliness_events"] = live.events
+        with mail.cond:  # the zenoh threads may still be counting
+            summary["messages"] = asdict(counters)
+        with live.lock:
+            summary["liveliness_events"] = list(live.events)
         if cfg.out is not None:
             write_summary(cfg.out, summary)
         status("done", steps=ticks_done, interrupted=ticks_done < cfg.steps)

@@ -98,7 +98,7 @@ class RunLog:
             **base,
             "mean_error_m": metrics.tail_mean(self.mean_tracked),
             "convergence_step": metrics.convergence_step(self.mean_err),
-            "min_separation_m": self.min_sep,
+            "min_separation_m": self.min_sep if math.isfinite(self.min_sep) else None,
             "final_untracked": self.untracked[-1] if self.untracked else None,
             "valid_v": not problems,
             "v_problems": problems,
