@@ -80,7 +80,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"min separation {'-' if sep is None else f'{sep:.3f}'} m, "
           f"valid V {summary['valid_v']}, "
           f"{summary['timing']['steps_per_s']:.0f} steps/s")
-    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv)")
+    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
     return 0
 
 

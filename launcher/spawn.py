@@ -339,5 +339,5 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
           f"{summary.get('convergence_step')}, min separation "
           f"{'-' if sep is None else f'{sep:.3f}'} m, valid V "
           f"{summary.get('valid_v')}, {summary['timing']['steps_per_s']:.0f} ticks/s")
-    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv)")
+    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
     return 0
