@@ -250,3 +250,9 @@ def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> 
     assert dead and dead[0].get("signal") == "SIGKILL"
     assert s["unexpected_exits"]
     assert s["messages"]["delivered"] < 5 * 600  # the victim stopped answering
+
+
+def test_spawn_without_fork_server_gives_the_same_run(tmp_path: Path) -> None:
+    rc, s = spawn(tmp_path, "--n", "3", "--steps", "200", "--seed", "5", "--no-zygote")
+    assert rc == 0 and len(s["processes"]) == 4
+    assert s["final_poses"] == run_inprocess(RunConfig(3, 200, 5), None)["final_poses"]
