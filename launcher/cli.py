@@ -56,6 +56,8 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
                    help="bso: online BSO-OS gains (the paper); fixed: the best fixed set")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--record", action="store_true",
+                   help="also write a Rerun recording DIR/run.rrd (simulate only, for now)")
 
 
 def robot_config(args: argparse.Namespace) -> RobotConfig:
@@ -71,7 +73,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                     robot=robot_config(args))
     out = _out_dir(args, "simulate")
     bar = Progress(args.steps, "simulate", enabled=False if args.quiet else None)
-    summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"))
+    summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"),
+                            record=args.record)
     bar.close()
     conv = summary["convergence_step"]
     err = summary["mean_error_m"]

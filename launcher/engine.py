@@ -46,9 +46,18 @@ StepHook = Callable[[int, float], None]
 
 
 def run_inprocess(cfg: RunConfig, out_dir: Path | None,
-                  on_step: StepHook | None = None) -> dict[str, Any]:
-    """Run cfg.steps ticks; write CSVs + summary.json to out_dir (if given); return summary."""
+                  on_step: StepHook | None = None, record: bool = False) -> dict[str, Any]:
+    """Run cfg.steps ticks; write CSVs + summary.json to out_dir (if given) and, with
+    `record`, a Rerun recording out_dir/run.rrd; return the summary."""
     world = World(cfg.world_config(), cfg.seed)
+    rec = None
+    if record and out_dir is not None:
+        from world.recording import Recorder
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        rec = Recorder(out_dir / "run.rrd", f"simulate-n{cfg.n_robots}-s{cfg.seed}",
+                       {"mode": "inprocess", **cfg.describe()})
+        rec.event(0, f"start: {cfg.n_robots} robots in one process, seed {cfg.seed}")
     robots = {i: Robot(i, cfg.robot, cfg.seed, leader=(i == LEADER_ID)) for i in world.ids}
     log = RunLog(out_dir, cfg.n_robots, LEADER_ID, cfg.robot.l_d_m)
     t0 = time.perf_counter()
@@ -59,6 +68,8 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
             out = robots[i].step(inbox)
             outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
         err = log.record(k, world.poses, outs)
+        if rec is not None:
+            rec.tick(k, world.poses, outs, err, log.last_sep)
         world.apply(outs)
         if on_step is not None:
             on_step(k + 1, err)
@@ -68,4 +79,7 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
     summary = log.summary({"mode": "inprocess", **cfg.describe()}, world.poses, timing)
     if out_dir is not None:
         write_summary(out_dir, summary)
+    if rec is not None:
+        rec.close(cfg.steps, f"end: mean error {summary['mean_error_m']} m, convergence step "
+                  f"{summary['convergence_step']}, valid V {summary['valid_v']}")
     return summary

@@ -51,6 +51,7 @@ class RunLog:
                present: np.ndarray | None = None) -> float:
         """Score tick `step`; returns the swarm-mean true error (NaN if nobody tracks)."""
         sep = min_separation(poses, present)
+        self.last_sep = sep
         self.min_sep = min(self.min_sep, sep)
         errs = []
         untracked = 0
