@@ -23,6 +23,7 @@ from agents.route import ROUTE_NAMES
 from wire import keys
 from wire.messages import WireError, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
+from wire.zsession import add_bus_arguments, check_bus_arguments
 
 
 @dataclass(frozen=True)
@@ -44,21 +45,17 @@ class NodeConfig:
 def parse(argv: list[str] | None) -> NodeConfig:
     p = argparse.ArgumentParser(prog="agents.node")
     p.add_argument("--id", type=int, required=True)
-    p.add_argument("--run", required=True)
-    p.add_argument("--connect", default=None, help="router endpoint, tcp/HOST:PORT")
-    p.add_argument("--zenoh-config", type=Path, default=None)
+    add_bus_arguments(p)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--leader-id", type=int, default=0)
     p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
     p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     p.add_argument("--tuning", choices=TUNINGS, default="bso")
     p.add_argument("--idle-timeout", type=float, default=60.0)
-    p.add_argument("--parent-pid", type=int, default=None)
     p.add_argument("--noop", action="store_true",
                    help="benchmark ceiling: answer every inbox with one canned outbox")
     a = p.parse_args(argv)
-    if (a.connect is None) == (a.zenoh_config is None):
-        p.error("give exactly one of --connect and --zenoh-config")
+    check_bus_arguments(p, a)
     return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
                       a.leader_id, a.route, a.behaviour, a.tuning, a.idle_timeout,
                       a.parent_pid, a.noop)

@@ -61,6 +61,19 @@ def bound_endpoint(session: Any) -> str:
     raise RuntimeError("the router reports no tcp endpoint")
 
 
+def add_bus_arguments(p: Any) -> None:
+    """The options every bso-swarm process takes to find its bus (argparse parser `p`)."""
+    p.add_argument("--run", required=True)
+    p.add_argument("--connect", default=None, help="router endpoint, tcp/HOST:PORT")
+    p.add_argument("--zenoh-config", type=Path, default=None)
+    p.add_argument("--parent-pid", type=int, default=None)
+
+
+def check_bus_arguments(p: Any, args: Any) -> None:
+    if (args.connect is None) == (args.zenoh_config is None):
+        p.error("give exactly one of --connect and --zenoh-config")
+
+
 def open_session(cfg: Any) -> Any:
     import zenoh
 

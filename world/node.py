@@ -25,6 +25,7 @@ from agents.route import ROUTE_NAMES
 from wire import keys
 from wire.messages import WireError, decode_outbox, encode
 from wire.proc import die_with_parent, stop_event
+from wire.zsession import add_bus_arguments, check_bus_arguments
 from world.runlog import RunLog, write_summary
 from world.world import World, WorldConfig
 
@@ -160,9 +161,7 @@ class Liveness:
 
 def parse(argv: list[str] | None) -> WorldNodeConfig:
     p = argparse.ArgumentParser(prog="world.node")
-    p.add_argument("--run", required=True)
-    p.add_argument("--connect", default=None)
-    p.add_argument("--zenoh-config", type=Path, default=None)
+    add_bus_arguments(p)
     p.add_argument("--n", type=int, required=True)
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--seed", type=int, default=1)
@@ -172,10 +171,8 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     p.add_argument("--rate", type=float, default=None, help="real-time ticks per second")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--ready-timeout", type=float, default=30.0)
-    p.add_argument("--parent-pid", type=int, default=None)
     a = p.parse_args(argv)
-    if (a.connect is None) == (a.zenoh_config is None):
-        p.error("give exactly one of --connect and --zenoh-config")
+    check_bus_arguments(p, a)
     return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,
                            a.seed, a.route, a.behaviour, a.tuning, a.rate, a.out,
                            a.ready_timeout, a.parent_pid)

@@ -48,7 +48,6 @@ class World:
         self.poses = placement.place(cfg.n_robots, place_rng, cfg.area_m, cfg.sensor.range_m)
         self.present = np.ones(cfg.n_robots, dtype=bool)  # bodies in the world
         self.broadcasts: dict[int, dict[str, Any]] = {}
-        self.last_cmd = np.zeros((cfg.n_robots, 2))
         self.tick = 0
 
     @property
@@ -80,6 +79,5 @@ class World:
             cmd[i] = out["cmd"]
             new_bc[i] = out["bc"]
         self.broadcasts = new_bc
-        self.last_cmd = kinematics.saturate(cmd, self.cfg.limits)
-        self.poses = kinematics.step(self.poses, self.last_cmd, self.cfg.dt_s, self.cfg.limits)
+        self.poses = kinematics.step(self.poses, cmd, self.cfg.dt_s, self.cfg.limits)
         self.tick += 1
