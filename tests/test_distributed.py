@@ -119,7 +119,7 @@ HOSTILE = [
 
 
 def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
-    n, steps, run = 5, 400, "hostile"
+    n, steps, run = 5, 1500, "hostile"  # long enough that the burst lands mid-run
     from agents.robot import Robot, make_config
 
     other = Robot(4, make_config(), 3, leader=False)
