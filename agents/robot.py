@@ -141,6 +141,10 @@ class Robot:
         self.reapproach = False
         self.formed = False
         self.still_ticks = 0
+        self.epoch = 0  # leadership epoch of the claim I hold or relay
+        self.lid = -1  # id of the leader whose heading I relay (-1 none)
+        self.cand = -1  # candidate I support in an election, and its rank (-1: none)
+        self.crank = -1
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
@@ -170,6 +174,7 @@ class Robot:
     def _lead(self, heading: float) -> tuple[float, float]:
         self.leader_heading = heading
         self.hops = 0
+        self.lid = self.id
         self.lseq = self.seq
         self.leader_offset = (0.0, 0.0)
         self.last_error = None
@@ -185,6 +190,7 @@ class Robot:
         elif src.role == "leader":
             lh = float(src.bc["heading"])
             self._set_leader_info(lh, 1, int(src.bc["lseq"]), tick)
+            self.lid = src.id
             self.leader_offset = formation.offset(src, heading)
             self.progress_m = float(src.bc["prog"])
             if self.side == NO_SIDE:
@@ -192,6 +198,7 @@ class Robot:
         else:
             self._set_leader_info(float(src.bc["lh"]), int(src.bc["hops"]) + 1,
                                   int(src.bc["lseq"]), tick)
+            self.lid = int(src.bc["lid"])
             ox, oy = formation.offset(src, heading)
             self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
             self.progress_m = float(src.bc["prog"])
@@ -336,6 +343,10 @@ class Robot:
             "formed": self.leader or self.formed,
             "lx": None if self.leader_heading is None else self.leader_offset[0],  # type: ignore[index]
             "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
+            "epoch": self.epoch,
+            "lid": -1 if self.leader_heading is None else self.lid,
+            "cand": self.cand,
+            "crank": self.crank,
         }
         return {"id": self.id, "seq": self.seq, "tick": tick, "cmd": [v, w], "bc": bc,
                 "tel": tel}

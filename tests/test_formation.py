@@ -13,7 +13,7 @@ def bc(side: int, target: int = -1, tdist: float = -1.0, role: str = "follower",
        formed: bool = True) -> dict:  # type: ignore[type-arg]
     return {"role": role, "heading": NORTH, "side": side, "lh": NORTH, "lseq": 1, "hops": 1,
             "target": target, "tdist": tdist, "prog": 0.0, "formed": formed, "lx": 0.0,
-            "ly": 0.0}
+            "ly": 0.0, "epoch": 0, "lid": 0, "cand": -1, "crank": -1}
 
 
 def seen_at(i: int, dx: float, dy: float, b: dict, heading: float = NORTH) -> Seen:  # type: ignore[type-arg]

@@ -20,7 +20,8 @@ from wire.messages import (
 
 def bcast(**over):  # type: ignore[no-untyped-def]
     bc = {"role": "follower", "heading": 0.5, "side": 1, "lh": 1.2, "lseq": 10, "hops": 2,
-          "target": 3, "tdist": 1.1, "prog": 2.0, "formed": True, "lx": 1.0, "ly": -2.0}
+          "target": 3, "tdist": 1.1, "prog": 2.0, "formed": True, "lx": 1.0, "ly": -2.0,
+          "epoch": 0, "lid": 0, "cand": -1, "crank": -1}
     bc.update(over)
     return bc
 
@@ -96,6 +97,10 @@ def test_integer_map_keys_rejected() -> None:
     {"lh": 0.5, "lx": None},  # relayed leader info must come whole (a robot indexes it)
     {"lh": None, "lseq": 5, "lx": None, "ly": None},
     {"lh": 0.5, "lseq": -1},
+    {"lid": -1},  # a relayed heading names its leader
+    {"lh": None, "lseq": -1, "lx": None, "ly": None},  # ... and no heading, no leader
+    {"cand": 3},  # a candidate comes with its rank
+    {"crank": 1},
 ])
 def test_inconsistent_relay_rejected(over: dict) -> None:  # type: ignore[type-arg]
     with pytest.raises(WireError):

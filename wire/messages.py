@@ -11,7 +11,10 @@ outbox (robot i -> world, one per tick): the robot's command, broadcast and tele
 broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
             "lx", "ly": relayed offset to the leader, compass frame, or None,
-            "formed": bool, tracking its slot closely (the leader: always)}
+            "formed": bool, tracking its slot closely (the leader: always),
+            "epoch": leadership epoch of the claim held or relayed, "lid": that leader's id
+            (-1 none), "cand", "crank": candidate supported in an election and its rank
+            (-1 both outside an election)}
 (docs/protocol.md has every field).
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
@@ -105,6 +108,10 @@ BC_SPEC: dict[str, tuple[str, float, float]] = {
     "formed": ("b", 0, 0),
     "lx": ("of", -LIMIT_ABS, LIMIT_ABS),
     "ly": ("of", -LIMIT_ABS, LIMIT_ABS),
+    "epoch": ("i", 0, 2**31),
+    "lid": ("i", -1, MAX_ID),
+    "cand": ("i", -1, MAX_ID),
+    "crank": ("i", -1, MAX_ROBOTS),
 }
 _BC_KEYS = frozenset(BC_SPEC)
 
@@ -132,6 +139,10 @@ def check_broadcast(bc: Any) -> dict[str, Any]:
         raise WireError("lh, lx and ly must be all null or all numbers")
     if (bc["lh"] is None) != (bc["lseq"] == -1):
         raise WireError("lseq must be -1 exactly when lh is null")
+    if (bc["lh"] is None) != (bc["lid"] == -1):
+        raise WireError("lid must be -1 exactly when lh is null")
+    if (bc["cand"] == -1) != (bc["crank"] == -1):
+        raise WireError("cand and crank must be -1 together")
     return bc
 
 
