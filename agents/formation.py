@@ -149,13 +149,15 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
                own_heading: float, neighbours: list[Seen]) -> tuple[float, float]:
     """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
     wing's line, JOIN_BEYOND_M beyond the farthest robot of that wing it senses that is in
-    the wing (following someone), and JOIN_OUTSIDE_M outside the line, so waiting robots
-    neither crowd the free slot nor drive through the wing."""
+    formation (formed: tracking a chain of formed robots back to the leader), and
+    JOIN_OUTSIDE_M outside the line, so waiting robots neither crowd the free slot nor
+    drive through the wing."""
     wd = wing_direction(leader_heading, side)
     ux, uy = math.cos(wd), math.sin(wd)
     tail = 0.0
     for s in neighbours:
-        if s.bc is None or s.bc.get("side") != side or s.bc.get("target", -1) < 0:
+        if (s.bc is None or s.bc.get("side") != side or s.bc.get("target", -1) < 0
+                or not s.bc.get("formed")):
             continue
         ox, oy = offset(s, own_heading)
         tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)

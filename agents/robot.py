@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from agents import avoidance, formation
+from agents import avoidance, election, formation
+from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
 from agents.geometry import L_D_M, NO_SIDE, phi_d_for_side, relative_error
 from agents.pid import IncrementalPid
@@ -34,9 +35,10 @@ SLOT_STILL_MPS = 0.15  # when its robot is jostled; cruising is 0.25 m/s): the r
 STILL_TICKS = 30  # ... for 3 s in a row (a slot pausing for a jam is not a stopped swarm)
 REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slot
 REAPPROACH_DONE_M = 0.15
+REAPPROACH_NEAR_M = 0.4  # once there, it stays "there" within this (while turning)
+REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the slot heading
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
-LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed")
@@ -122,7 +124,6 @@ class Robot:
         self.leader_heading: float | None = None
         self.hops = -1
         self.lseq = -1  # freshest leader stamp heard (the leader's own seq), -1 none
-        self.lseq_tick = -1  # my tick when that stamp last grew
         self.relay: Seen | None = None  # the neighbour my leader heading comes from
         self.leader_offset: tuple[float, float] | None = None  # me -> leader, compass frame
         self.last_known_lh: float | None = None
@@ -139,22 +140,39 @@ class Robot:
         self.last_heading: float | None = None
         self.last_error: tuple[float, float, float] | None = None
         self.reapproach = False
+        self.reapproach_arrived = False
         self.formed = False
+        self.formed_tick = -(10**9)  # last tick I was in formation
         self.still_ticks = 0
-        self.epoch = 0  # leadership epoch of the claim I hold or relay
         self.lid = -1  # id of the leader whose heading I relay (-1 none)
-        self.cand = -1  # candidate I support in an election, and its rank (-1: none)
-        self.crank = -1
+        self.view = LeaderView(robot_id, leader)  # claims heard, elections (agents.election)
+        self.events: list[str] = []  # what happened to my role this tick (telemetry)
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
         """Decide this tick's command and broadcast from this tick's inbox."""
         heading = float(inbox["heading"])
         seen = self._seen(inbox)
+        tick = int(inbox["tick"])
+        self.events = []
+        if self.cfg.behaviour == "formation":
+            if self.formed:
+                self.formed_tick = tick
+            if self.leader_heading is not None:  # frozen once the leader is lost; "formed"
+                # as of before the loss (a lost leader unforms its wings within ticks)
+                recent = tick - self.formed_tick <= election.TIMEOUT_TICKS + 2
+                self.view.rank = candidate_rank(recent, self._behind_leader_m())
+            view = self.view.update(tick, seen)
+            if view.became_leader:
+                self._take_lead()
+            elif view.stepped_down:
+                self._step_down()
+        else:
+            view = Outcome(None, formation.relay_source(seen), lead=self.leader)
         if self.leader:
             v, w = self._lead(heading)
         else:
-            self._update_roles(seen, heading, int(inbox["tick"]))
+            self._update_roles(view, seen, heading)
             v, w = self._follow(seen, heading)
         near = [(s.range_m, s.bearing_rad) for s in seen]
         v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps)
@@ -171,34 +189,58 @@ class Robot:
         bcs = {int(j): bc for j, bc in inbox["bc"]}
         return [Seen(int(j), float(r), float(b), bcs.get(int(j))) for j, r, b in inbox["det"]]
 
+    def _behind_leader_m(self) -> float | None:
+        """How far behind the (last known) leader I am along its heading, m."""
+        if self.leader_offset is None or self.last_known_lh is None:
+            return None
+        lh = self.last_known_lh
+        return self.leader_offset[0] * math.cos(lh) + self.leader_offset[1] * math.sin(lh)
+
+    def _take_lead(self) -> None:
+        """Elected: continue the route from the swarm's progress, from where I am."""
+        self.leader = True
+        self.side, self.target, self.target_dist = NO_SIDE, None, math.inf
+        self.formed, self.reapproach = False, False
+        self.route.resume_at(self.progress_m)
+        self.events.append(f"leader epoch {self.view.epoch}")
+
+    def _step_down(self) -> None:
+        """A better live claim reached me: follow it, choosing my side afresh."""
+        self.leader = False
+        self.side = NO_SIDE
+        self.leader_heading = None
+        self.last_error = None
+        self.events.append(f"stepped down for epoch {self.view.epoch}")
+
     def _lead(self, heading: float) -> tuple[float, float]:
         self.leader_heading = heading
         self.hops = 0
         self.lid = self.id
         self.lseq = self.seq
+        self.last_known_lh = heading
         self.leader_offset = (0.0, 0.0)
         self.last_error = None
         return self.route.command(heading, self.cfg.w_max_rps)
 
-    def _update_roles(self, seen: list[Seen], heading: float, tick: int) -> None:
-        """Cascade steps 2-3: side, and the leader heading relayed with its stamp."""
-        src = formation.relay_source(seen)
+    def _update_roles(self, view: Outcome, seen: list[Seen], heading: float) -> None:
+        """Cascade steps 2-3: the leader heading, relayed by the neighbour that carries the
+        freshest stamp of the claim I follow (agents.election), and my side."""
+        src = view.relay
         self.relay = src
-        if src is None or src.bc is None:
-            self._set_leader_info(None, -1, -1, tick)
+        if view.claim is None:  # leader lost, electing, or none heard yet
+            self.leader_heading, self.hops, self.lseq, self.lid = None, -1, -1, -1
+            self._dead_reckon_leader()
+        elif src is None or src.bc is None:  # a live claim nobody relays this tick
             self._dead_reckon_leader()
         elif src.role == "leader":
-            lh = float(src.bc["heading"])
-            self._set_leader_info(lh, 1, int(src.bc["lseq"]), tick)
-            self.lid = src.id
+            self._set_leader_info(float(src.bc["heading"]), 1, int(src.bc["lseq"]), src.id)
             self.leader_offset = formation.offset(src, heading)
             self.progress_m = float(src.bc["prog"])
             if self.side == NO_SIDE:
-                self.side = formation.side_from_leader(src, heading, lh)
+                self.side = formation.side_from_leader(src, heading, self.leader_heading)  # type: ignore[arg-type]
         else:
             self._set_leader_info(float(src.bc["lh"]), int(src.bc["hops"]) + 1,
-                                  int(src.bc["lseq"]), tick)
-            self.lid = int(src.bc["lid"])
+                                  int(src.bc["lseq"]), int(src.bc["lid"]))
             ox, oy = formation.offset(src, heading)
             self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
             self.progress_m = float(src.bc["prog"])
@@ -206,6 +248,10 @@ class Robot:
             ns = formation.nearest_with_side(seen)
             if ns is not None and ns.bc is not None:
                 self.side = int(ns.bc["side"])
+
+    def _set_leader_info(self, lh: float, hops: int, lseq: int, lid: int) -> None:
+        self.leader_heading = self.last_known_lh = lh
+        self.hops, self.lseq, self.lid = hops, lseq, lid
 
     def _dead_reckon_leader(self) -> None:
         """No relay this tick: keep the last known leader offset, moved by my own last step
@@ -215,36 +261,35 @@ class Robot:
             self.leader_offset = (self.leader_offset[0] - d * math.cos(self.last_heading),
                                   self.leader_offset[1] - d * math.sin(self.last_heading))
 
-    def _set_leader_info(self, lh: float | None, hops: int, lseq: int, tick: int) -> None:
-        """Accept a relayed leader heading only while its stamp keeps growing."""
-        if lseq > self.lseq:
-            self.lseq, self.lseq_tick = lseq, tick
-        fresh = lh is not None and tick - self.lseq_tick <= LEADER_TIMEOUT_TICKS
-        if lh is not None:
-            self.last_known_lh = lh
-        self.leader_heading = lh if fresh else None
-        self.hops = hops if fresh else -1
-
     def _follow(self, seen: list[Seen], heading: float) -> tuple[float, float]:
         if self.cfg.behaviour == "flocking":
             ref = formation.flock_reference(seen, heading)
             e = None if ref is None else (ref[0], ref[1], wrap_scalar(ref[2] - heading))
             return self._track(e, None if ref is None else ref[2], heading, new_target=False)
-        if self.leader_heading is None:
-            self.target, self.target_dist = None, math.inf
-            return self._untracked(self.last_known_lh, heading, seen)
-        tgt = formation.select_target(
-            self.id, self.side, heading, self.leader_heading, seen, self.target)
+        lh = self.leader_heading
+        lost = lh is None  # leader lost (an election runs) or never heard of
+        if lost:
+            lh = self.last_known_lh
+            if lh is None:
+                self.target, self.target_dist = None, math.inf
+                return self._untracked(None, heading, seen)
+        tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
         if tgt is None:
             self.target_dist = math.inf
-            return self._untracked(self.leader_heading, heading, seen)
+            if lost:  # nobody to follow and no leader: hold still until one is elected
+                self.last_error, self.formed = None, False
+                return (0.0, 0.0)
+            return self._untracked(lh, heading, seen)
         self.target_dist = tgt.range_m
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
         e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
                            phi_d_for_side(self.side))
-        return self._track(e, th_t, heading, new_target=new)
+        cmd = self._track(e, th_t, heading, new_target=new)
+        # in formation only through a target that is: "formed" means connected to the leader
+        self.formed = self.formed and bool(tgt.bc["formed"])  # type: ignore[index]
+        return cmd
 
     def _track(self, e: tuple[float, float, float] | None, slot_heading: float | None,
                heading: float, new_target: bool) -> tuple[float, float]:
@@ -252,7 +297,7 @@ class Robot:
         if e is None or slot_heading is None:
             return self._untracked(None, heading)
         if new_target or self.last_error is None:
-            self.reapproach = False
+            self.reapproach = self.reapproach_arrived = False
             self.formed = False
             self.pid.reset_history(e)
             self.vel_est.reset()
@@ -288,12 +333,23 @@ class Robot:
         px = e[0] - REAPPROACH_BACK_M * math.cos(e[2])
         py = e[1] - REAPPROACH_BACK_M * math.sin(e[2])
         dist = math.hypot(px, py)
-        if dist < REAPPROACH_DONE_M:
-            self.reapproach = False
-            self.pid.reset_history(e)
-            self.last_error = e
-            return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         self.last_error = e
+        if e[0] > REAPPROACH_AHEAD_M and abs(e[2]) < REAPPROACH_ALIGNED_RAD:
+            # the slot is ahead and I face its way (it moved off, or I got behind it): the
+            # PID can track it forward again
+            self.reapproach = self.reapproach_arrived = False
+            self.pid.reset_history(e)
+            return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
+        if dist < REAPPROACH_DONE_M or (self.reapproach_arrived and dist < REAPPROACH_NEAR_M):
+            # behind the slot: turn on the spot to the slot's heading, then hand back to the
+            # PID (arriving the wrong way round, it would be past the slot again at once)
+            self.reapproach_arrived = True
+            if abs(e[2]) > REAPPROACH_ALIGNED_RAD:
+                return (0.0, math.copysign(min(self.cfg.w_max_rps, HEADING_GAIN * abs(e[2])),
+                                           e[2]))
+            self.reapproach = self.reapproach_arrived = False
+            self.pid.reset_history(e)
+            return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         err = math.atan2(py, px)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
@@ -343,10 +399,8 @@ class Robot:
             "formed": self.leader or self.formed,
             "lx": None if self.leader_heading is None else self.leader_offset[0],  # type: ignore[index]
             "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
-            "epoch": self.epoch,
             "lid": -1 if self.leader_heading is None else self.lid,
-            "cand": self.cand,
-            "crank": self.crank,
+            **self.view.broadcast_fields(),
         }
         return {"id": self.id, "seq": self.seq, "tick": tick, "cmd": [v, w], "bc": bc,
                 "tel": tel}

@@ -89,6 +89,24 @@ class RouteFollower:
         v = min(v, math.sqrt(2.0 * LEADER_DECEL_MPS2 * self.remaining_m()))
         return (v, w)
 
+    def resume_at(self, progress_m: float) -> None:
+        """Take over the route at `progress_m` along it (a newly elected leader): my odometry
+        is set to that route point, so I follow the rest of the route shifted to where I
+        am, with the swarm, rather than driving back to the lost leader's line."""
+        self.progress_m = max(0.0, progress_m)
+        left = self.progress_m
+        pts = self.waypoints
+        for i in range(1, len(pts)):
+            (ax, ay), (bx, by) = pts[i - 1], pts[i]
+            seg = math.hypot(bx - ax, by - ay)
+            if left <= seg:
+                f = 0.0 if seg == 0.0 else left / seg
+                self.x, self.y, self.index = ax + f * (bx - ax), ay + f * (by - ay), i
+                return
+            left -= seg
+        self.x, self.y = pts[-1]
+        self.index = len(pts)
+
     def integrate(self, v: float, heading: float, dt_s: float) -> None:
         """Odometry: the same Euler step the world applies (eq. 1)."""
         self.x += v * math.cos(heading) * dt_s

@@ -28,7 +28,7 @@ def test_recording_holds_the_run(tmp_path: Path) -> None:
     from rerun.chunk import RrdReader
 
     n, steps = 5, 300
-    s = run_inprocess(RunConfig(n, steps, 2), tmp_path, record=True)
+    s = run_inprocess(RunConfig(n, steps, 1), tmp_path, record=True)
     rrd = tmp_path / "run.rrd"
     store = RrdReader(str(rrd)).stream().collect()
     paths = {c.entity_path for c in store.stream()}
