@@ -20,7 +20,10 @@ already at its front and the wings behind it need not move. Each tick it takes t
 best candidate of itself and its neighbours in election, by (higher election epoch, lower
 rank, lower id). A candidate that has supported itself for `settle_ticks` with nobody
 better in sight becomes leader of the election epoch. An election that has produced no live
-claim after `retry_ticks` (its candidate died, say) starts again one epoch higher.
+claim after `retry_ticks` (its candidate died, say) starts again one epoch higher. A robot
+that senses nobody at all, or that was not in formation when the leader was lost, starts no
+election for `lone_ticks` (it joins one a formed robot started): it is likely a straggler
+cut off while joining and heading back (agents.robot), not a part that needs its own leader.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ TIMEOUT_TICKS = 12  # a leader stamp not growing for 1.2 s: the leader is lost
 SETTLE_TICKS = 8  # a candidate unchallenged for 0.8 s takes the lead
 GRACE_TICKS = 50  # a robot that never heard a leader waits 5 s before it stands itself
 RETRY_TICKS = 40  # an election with no leader after 4 s starts over one epoch higher
+LONE_TICKS = 300  # a robot that senses nobody at all waits 30 s before it leads itself
+MAX_EPOCH = 2**31  # the wire's bound: epochs saturate here (a spoofed huge epoch cannot
+# make honest robots send ones the world refuses)
 FORGET_TICKS = 600  # claims not heard of for a minute are forgotten (bounded memory)
 
 Claim = tuple[int, int]  # (epoch, leader id)
@@ -88,10 +94,13 @@ class LeaderView:
     settle_ticks: int = SETTLE_TICKS
     grace_ticks: int = GRACE_TICKS
     retry_ticks: int = RETRY_TICKS
+    lone_ticks: int = LONE_TICKS
     seen: dict[Claim, tuple[int, int]] = field(default_factory=dict)  # claim -> (stamp, tick grew)
     max_epoch: int = 0
     had_claim: bool = False
     first_tick: int | None = None
+    alone_since: int | None = None  # tick since which I sense nobody
+    lost_since: int | None = None  # tick since which I have had no live claim
     rank: int = NO_RANK  # my rank as a candidate, kept up to date by the robot
     # the election, while one runs
     e_epoch: int = -1  # epoch elected for (-1: no election)
@@ -107,6 +116,10 @@ class LeaderView:
     def update(self, tick: int, neighbours: list[Seen]) -> Outcome:
         if self.first_tick is None:
             self.first_tick = tick
+        if neighbours:
+            self.alone_since = None
+        elif self.alone_since is None:
+            self.alone_since = tick
         heard: dict[Claim, list[tuple[int, int, Seen]]] = {}
         for s in neighbours:
             c = claim_of(s)
@@ -134,7 +147,10 @@ class LeaderView:
                 return self._follow(best, heard, stepped_down=True)
             return Outcome(mine, None, lead=True)
         if best is not None:
+            self.lost_since = None
             return self._follow(best, heard)
+        if self.lost_since is None:
+            self.lost_since = tick
         return self._elect(tick, neighbours)
 
     def _follow(self, best: Claim, heard: dict[Claim, list[tuple[int, int, Seen]]],
@@ -150,24 +166,26 @@ class LeaderView:
 
     def _elect(self, tick: int, neighbours: list[Seen]) -> Outcome:
         assert self.first_tick is not None
+        if self.alone_since is not None and tick - self.alone_since < self.lone_ticks:
+            # nobody in range: no one to elect with. Wait (the robot heads back to where it
+            # last knew the leader) rather than lead a part of one that may rejoin at once
+            self.e_epoch, self.cand, self.crank = -1, -1, -1
+            return Outcome(None, None, lead=False)
         if not self.electing:
             if not self.had_claim and tick - self.first_tick < self.grace_ticks:
                 return Outcome(None, None, lead=False)
-            self._stand(tick, self.max_epoch + 1)
+            assert self.lost_since is not None
+            if self.rank >= NO_RANK // 2 and tick - self.lost_since < self.lone_ticks:
+                # not in formation: I may be a straggler cut off while joining. I join an
+                # election a formed robot started, but start none myself for a while
+                self._join_better(tick, neighbours)
+                if not self.electing:
+                    return Outcome(None, None, lead=False)
+            else:
+                self._stand(tick, self.max_epoch + 1)
         elif tick - self.e_started >= self.retry_ticks:
             self._stand(tick, self.e_epoch + 1)
-        me = (-self.e_epoch, self.crank, self.cand)
-        for s in neighbours:
-            bc = s.bc
-            if bc is None or bc.get("cand", -1) < 0:
-                continue
-            other = (-(int(bc["epoch"]) + 1), int(bc["crank"]), int(bc["cand"]))
-            if other < me:
-                me = other
-        if (-me[0], me[2]) != (self.e_epoch, self.cand):
-            self.e_epoch, self.crank, self.cand = -me[0], me[1], me[2]
-            self.max_epoch = max(self.max_epoch, self.e_epoch - 1)
-            self.cand_since = tick
+        self._join_better(tick, neighbours)
         if self.cand == self.my_id and tick - self.cand_since >= self.settle_ticks:
             self.leader = True
             self.epoch = self.e_epoch
@@ -177,9 +195,27 @@ class LeaderView:
             return Outcome((self.epoch, self.my_id), None, lead=True, became_leader=True)
         return Outcome(None, None, lead=False)
 
+    def _join_better(self, tick: int, neighbours: list[Seen]) -> None:
+        """Support the best candidate among mine (if I run an election) and my
+        neighbours': higher election epoch, then lower rank, then lower id."""
+        me = (-self.e_epoch, self.crank, self.cand) if self.electing else None
+        for s in neighbours:
+            bc = s.bc
+            if bc is None or bc.get("cand", -1) < 0:
+                continue
+            other = (-(int(bc["epoch"]) + 1), int(bc["crank"]), int(bc["cand"]))
+            if me is None or other < me:
+                me = other
+        if me is not None and (-me[0], me[2]) != (self.e_epoch, self.cand):
+            if not self.electing:
+                self.e_started = tick
+            self.e_epoch, self.crank, self.cand = min(-me[0], MAX_EPOCH), me[1], me[2]
+            self.max_epoch = max(self.max_epoch, self.e_epoch - 1)
+            self.cand_since = tick
+
     def _stand(self, tick: int, epoch: int) -> None:
         """Start (or restart) an election for `epoch`, standing myself."""
-        self.e_epoch, self.cand, self.crank = epoch, self.my_id, self.rank
+        self.e_epoch, self.cand, self.crank = min(epoch, MAX_EPOCH), self.my_id, self.rank
         self.cand_since = self.e_started = tick
 
     def _forget(self, tick: int) -> None:

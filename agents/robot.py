@@ -278,10 +278,12 @@ class Robot:
         self.target = None if tgt is None else tgt.id
         if tgt is None:
             self.target_dist = math.inf
-            if lost:  # nobody to follow and no leader: hold still until one is elected
+            if lost and seen and (self.view.electing or self.view.rank < election.NO_RANK // 2):
+                # nobody to follow, no leader, and I was in formation or an election runs:
+                # hold still until a leader is elected
                 self.last_error, self.formed = None, False
                 return (0.0, 0.0)
-            return self._untracked(lh, heading, seen)
+            return self._untracked(lh, heading, seen)  # a straggler: head back, dead-reckoned
         self.target_dist = tgt.range_m
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
         e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
@@ -367,7 +369,8 @@ class Robot:
             return (0.0, 0.0)
         px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
                                       seen or [])
-        rx, ry = formation.waiting_repulsion(seen or [], heading)
+        rx, ry = formation.outward_only(formation.waiting_repulsion(seen or [], heading),
+                                        leader_heading, self.side)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))

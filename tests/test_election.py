@@ -8,6 +8,7 @@ import hypothesis.strategies as st
 from hypothesis import given, settings
 
 from agents.election import (
+    LONE_TICKS,
     SETTLE_TICKS,
     TIMEOUT_TICKS,
     LeaderView,
@@ -166,7 +167,33 @@ def test_any_connected_graph_elects_exactly_one_leader(n: int, data: st.DataObje
         parts.append(part)
     net.run(TIMEOUT_TICKS + SETTLE_TICKS + 2 * n + 10)
     for part in parts:
+        if len(part) == 1:
+            continue  # a robot alone waits LONE_TICKS first (test_a_lone_robot_...)
         leads = net.leaders() & part
         assert len(leads) == 1, (parts, net.leaders())
         (lead,) = leads
         assert all(net.followed(i) == lead for i in part)
+
+
+def test_a_lone_robot_waits_before_it_leads_itself() -> None:
+    net = Net(3, line(3))
+    net.run(10)
+    net.edges = {(0, 1)}  # 2 hears nobody now
+    net.run(TIMEOUT_TICKS + SETTLE_TICKS + 20)
+    assert net.leaders() == {0}  # a straggler does not lead a part of one at once ...
+    net.run(LONE_TICKS)
+    assert net.leaders() == {0, 2}  # ... but in the end it is a part, with its leader
+
+
+def test_epochs_saturate_at_the_wire_bound() -> None:
+    from wire.messages import BC_SPEC
+
+    v = LeaderView(3, leader=False)
+    v.update(0, [])
+    v.max_epoch = BC_SPEC["epoch"][2]  # a spoofed claim at the wire's largest epoch
+    v.grace_ticks = 0
+    v.lone_ticks = 0
+    v.rank = 0
+    v.update(1, [Seen(4, 1.0, 0.0, None)])
+    assert v.electing and v.e_epoch <= BC_SPEC["epoch"][2]
+    assert v.broadcast_fields()["epoch"] <= BC_SPEC["epoch"][2]
