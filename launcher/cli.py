@@ -1,6 +1,8 @@
 """`launcher`: the command line of bso-swarm.
 
     launcher simulate --n N --steps S --seed K --out DIR [--route straight|uturn]
+    launcher spawn ... [--kill-leader-at STEP] [--kill ID@STEP] [--drop P] [--latency D]
+                       [--scenario FILE]          (faults: docs/faults.md)
 
 Every subcommand has the shape main(argv) -> exit code; a bad option or value prints one
 line `launcher: error: ...` and exits 2.
@@ -16,6 +18,7 @@ from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
 from agents.route import ROUTE_NAMES
 from launcher.engine import RunConfig, run_inprocess
 from launcher.progress import Progress
+from world.faults import FaultError, FaultPlan, plan_from_options
 
 MAX_ROBOTS = 1000
 
@@ -60,6 +63,44 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    help="also write a Rerun recording DIR/run.rrd (simulate only, for now)")
 
 
+# -- faults (docs/faults.md) ------------------------------------------------------------------
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--drop must be a number, got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"--drop must be in [0, 1], got {text}")
+    return v
+
+
+def _add_fault_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("faults (docs/faults.md)")
+    g.add_argument("--kill-leader-at", type=_positive_int("--kill-leader-at", 0), default=None,
+                   metavar="STEP", help="SIGKILL the robot leading at STEP")
+    g.add_argument("--kill", action="append", default=[], metavar="ID@STEP",
+                   help="SIGKILL robot ID at STEP (repeatable; ID may be 'leader')")
+    g.add_argument("--drop", type=_probability, default=None, metavar="P",
+                   help="lose each broadcast delivery with probability P, the whole run")
+    g.add_argument("--latency", type=_positive_int("--latency", 0), default=None, metavar="D",
+                   help="deliver every broadcast D ticks late, the whole run")
+    g.add_argument("--jitter", type=_positive_int("--jitter", 0), default=0, metavar="J",
+                   help="with --latency: plus a seeded uniform 0..J ticks per delivery")
+    g.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                   help="a TOML file of [[fault]] tables (scenarios/*.toml)")
+
+
+def fault_plan(args: argparse.Namespace) -> FaultPlan:
+    """The run's checked fault plan; a bad one is one line on stderr and exit 2."""
+    try:
+        return plan_from_options(args.kill_leader_at, args.kill, args.drop, args.latency,
+                                 args.jitter, args.scenario).check(args.n, args.steps)
+    except FaultError as exc:
+        sys.stderr.write(f"launcher: error: {exc}\n")
+        raise SystemExit(2) from None
+# -- end faults ------------------------------------------------------------------------------
+
+
 def robot_config(args: argparse.Namespace) -> RobotConfig:
     return make_config(args.route, args.behaviour, args.tuning)
 
@@ -71,10 +112,11 @@ def _out_dir(args: argparse.Namespace, command: str) -> Path:
 def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = RunConfig(n_robots=args.n, steps=args.steps, seed=args.seed, route=args.route,
                     robot=robot_config(args))
+    plan = fault_plan(args)
     out = _out_dir(args, "simulate")
     bar = Progress(args.steps, "simulate", enabled=False if args.quiet else None)
     summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"),
-                            record=args.record)
+                            record=args.record, plan=plan)
     bar.close()
     conv = summary["convergence_step"]
     err = summary["mean_error_m"]
@@ -102,11 +144,12 @@ def _positive_float(name: str):  # type: ignore[no-untyped-def]
 def cmd_spawn(args: argparse.Namespace) -> int:
     from launcher.spawn import SpawnConfig, spawn
 
+    plan = fault_plan(args)
     out = _out_dir(args, "spawn")
     return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
                              route=args.route, behaviour=args.behaviour, tuning=args.tuning,
                              rate_hz=args.rate, quiet=args.quiet, noop=args.noop,
-                             zygote=not args.no_zygote))
+                             zygote=not args.no_zygote, faults=plan))
 
 
 def _ids(text: str) -> list[int]:
@@ -133,12 +176,18 @@ def _bus_args(args: argparse.Namespace) -> list[str]:
 def cmd_world(args: argparse.Namespace) -> int:
     from world import node
 
+    plan = fault_plan(args)
+    out = _out_dir(args, "world")
     argv = ["--run", args.run, *_bus_args(args), "--n", str(args.n), "--steps",
             str(args.steps), "--seed", str(args.seed), "--route", args.route, "--behaviour",
-            args.behaviour, "--tuning", args.tuning, "--out", str(_out_dir(args, "world")),
+            args.behaviour, "--tuning", args.tuning, "--out", str(out),
             "--ready-timeout", str(args.ready_timeout)]
     if args.rate is not None:
         argv += ["--rate", str(args.rate)]
+    if plan:  # no launcher here: process faults act in the world only (docs/faults.md)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "faults.json").write_text(plan.to_json() + "\n")
+        argv += ["--faults", str(out / "faults.json")]
     return node.main(argv)
 
 
@@ -204,9 +253,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     sim = sub.add_parser("simulate", help="world and all robots in one process (deterministic)")
     _add_run_options(sim, default_n=11, default_steps=1000)
+    _add_fault_options(sim)
     sim.set_defaults(func=cmd_simulate)
     sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
     _add_run_options(sp, default_n=21, default_steps=600)
+    _add_fault_options(sp)
     sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
                     help="real-time mode: ticks per second on the wall clock (default: "
                     "lockstep)")
@@ -218,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_spawn)
     wo = sub.add_parser("world", help="the world process alone, connected to a router")
     _add_run_options(wo, default_n=21, default_steps=600)
+    _add_fault_options(wo)
     _add_bus_options(wo)
     wo.add_argument("--rate", type=_positive_float("--rate"), default=None)
     wo.add_argument("--ready-timeout", type=_positive_float("--ready-timeout"), default=60.0)

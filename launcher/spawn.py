@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from launcher.progress import Progress
+from world.faults import FaultPlan
 
 STOP_GRACE_S = 5.0
 
@@ -99,7 +100,10 @@ class Zygote:
         self.proc.stdin.write((json.dumps({"id": rid, "argv": argv}) + "\n").encode())
         self.proc.stdin.flush()
 
-    def collect(self, count: int, timeout: float = 30.0) -> dict[int, ForkedProc]:
+    def collect(self, count: int, timeout: float = 30.0,
+                keep_open: bool = False) -> dict[int, ForkedProc]:
+        """The next `count` robots started; then, unless keep_open (robots may be started
+        again: fault restarts), stdin closes and the zygote leaves once its robots have."""
         out = {}
         for _ in range(count):
             rid, pid = self.started.get(timeout=timeout)
@@ -110,8 +114,16 @@ class Zygote:
                     fp.exited(self.early.pop(pid))
             out[rid] = fp
         assert self.proc.stdin is not None
-        self.proc.stdin.close()  # no more robots: the zygote leaves when they have
+        if not keep_open:
+            self.proc.stdin.close()  # no more robots: the zygote leaves when they have
         return out
+
+    def close(self) -> None:
+        if self.proc.stdin is not None and not self.proc.stdin.closed:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
 
 
 class Phase(enum.Enum):
@@ -135,6 +147,9 @@ class Child:
     rid: int | None
     proc: Any  # subprocess.Popen, or ForkedProc for robots forked by the zygote
     stopped_by_us: bool = False
+    fault: str | None = None  # faults: "crash" when a planned crash killed it
+    paused: bool = False  # faults: SIGSTOPped by a planned pause
+    restart: bool = False  # faults: started again by a planned restart
 
     def describe(self) -> dict[str, Any]:
         rc = self.proc.returncode
@@ -150,6 +165,10 @@ class Child:
                 d["signal"] = f"SIG{-rc}"
         else:
             d["exit_code"] = rc
+        if self.fault is not None:
+            d["fault"] = self.fault
+        if self.restart:
+            d["restart"] = True
         return d
 
 
@@ -167,6 +186,7 @@ class SpawnConfig:
     zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
     noop: bool = False  # robots that do no work (the benchmark's messaging ceiling)
     extra_env: dict[str, str] = field(default_factory=dict)
+    faults: FaultPlan = field(default_factory=FaultPlan)  # checked against n and steps
 
 
 class Supervisor:
@@ -178,6 +198,8 @@ class Supervisor:
         self.status: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
         self.unexpected: list[str] = []
         self.startup_s: float | None = None  # launch -> every robot process up
+        self.faultctl: Any = None  # faults: launcher.faultctl.FaultControl for a fault plan
+        self.robot_args: dict[int, list[str]] = {}
 
     def to(self, phase: Phase) -> None:
         if phase not in ALLOWED[self.phase]:
@@ -189,10 +211,14 @@ class Supervisor:
         return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
                 "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning]
 
-    def _start(self, role: str, rid: int | None, argv: list[str]) -> None:
+    def _start(self, role: str, rid: int | None, argv: list[str],
+               pass_fds: tuple[int, ...] = ()) -> Child:
         env = {**os.environ, **self.cfg.extra_env, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env, stdin=subprocess.DEVNULL)
-        self.children.append(Child(role, rid, proc))
+        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env, stdin=subprocess.DEVNULL,
+                                pass_fds=pass_fds)
+        ch = Child(role, rid, proc)
+        self.children.append(ch)
+        return ch
 
     def start_all(self, endpoint: str) -> None:
         c = self.cfg
@@ -200,9 +226,27 @@ class Supervisor:
                  str(c.steps), "--out", str(c.out), "--parent-pid", str(os.getpid())]
         if c.rate_hz is not None:
             world += ["--rate", str(c.rate_hz)]
-        self._start("world", None, world)
+        # faults: the plan goes to the world, its actions come back over a private pipe
+        fds: tuple[int, ...] = ()
+        if c.faults:
+            from launcher.faultctl import FaultControl
+
+            self.faultctl = FaultControl(self, c.faults, c.out)
+            extra, fds = self.faultctl.world_args()
+            world += extra
+        self._start("world", None, world, fds)
+        if self.faultctl is not None:
+            self.faultctl.world_started()
+            env = {**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"}
+            bad = self.faultctl.start_badactor(
+                ["--run", self.run_id, "--connect", endpoint, "--parent-pid", str(os.getpid())],
+                env)
+            if bad is not None:
+                self.children.append(Child("badactor", None, bad))
+        # end faults
         robot_args = {i: ["--id", str(i), *self._common_args(endpoint),
                           *(["--noop"] if c.noop else [])] for i in range(c.n)}
+        self.robot_args = robot_args
         if not c.zygote:
             for i, argv in robot_args.items():
                 self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
@@ -210,16 +254,30 @@ class Supervisor:
         self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
         for i, argv in robot_args.items():
             self.zygote.spawn(i, argv)
-        for i, fp in sorted(self.zygote.collect(c.n).items()):
+        keep = c.faults.has("restart")
+        for i, fp in sorted(self.zygote.collect(c.n, keep_open=keep).items()):
             self.children.append(Child("robot", i, fp))
+
+    def start_robot(self, rid: int, extra: list[str]) -> Child:
+        """One more robot process mid-run (faults: a restart), like the first ones."""
+        argv = [*self.robot_args[rid], *extra]
+        zyg = getattr(self, "zygote", None)
+        if zyg is None:
+            return self._start("robot", rid, ["agents.node", *argv, "--parent-pid",
+                                              str(os.getpid())])
+        zyg.spawn(rid, argv)
+        ch = Child("robot", rid, zyg.collect(1, keep_open=True)[rid])
+        self.children.append(ch)
+        return ch
 
     def world(self) -> Child:
         return self.children[0]
 
     def check_children(self) -> None:
-        for ch in self.children:
+        for ch in list(self.children):
             rc = ch.proc.poll()
-            if rc is not None and rc != 0 and not ch.stopped_by_us and ch.role == "robot":
+            if rc is not None and rc != 0 and not ch.stopped_by_us and ch.role == "robot" \
+                    and ch.fault is None:
                 msg = f"robot {ch.rid} (pid {ch.proc.pid}) ended with {rc}"
                 if msg not in self.unexpected:
                     self.unexpected.append(msg)
@@ -227,6 +285,11 @@ class Supervisor:
 
     def stop_all(self) -> None:
         """Polite first (SIGTERM), then SIGKILL after the grace period: only our children."""
+        if self.faultctl is not None:
+            self.faultctl.before_stop()
+        zyg = getattr(self, "zygote", None)
+        if zyg is not None:
+            zyg.close()
         for ch in self.children:
             if ch.proc.poll() is None:
                 ch.stopped_by_us = True
@@ -250,6 +313,13 @@ class Supervisor:
                 zyg.proc.wait()
 
 
+def _put_status(sup: Supervisor, data: bytes) -> None:
+    try:
+        sup.status.put(json.loads(data))
+    except ValueError:  # not JSON: not from the world
+        pass
+
+
 def spawn(cfg: SpawnConfig) -> int:
     """Run it all; returns the exit code of `launcher spawn`."""
     from wire import keys
@@ -267,7 +337,7 @@ def spawn(cfg: SpawnConfig) -> int:
     router = open_session(router_config())
     endpoint = bound_endpoint(router)
     sub = router.declare_subscriber(
-        keys.world_status(sup.run_id), lambda s: sup.status.put(json.loads(s.payload.to_bytes())))
+        keys.world_status(sup.run_id), lambda s: _put_status(sup, s.payload.to_bytes()))
     bar = Progress(cfg.steps, "spawn", enabled=False if cfg.quiet else None)
     interrupted = False
     t0 = time.monotonic()
@@ -279,6 +349,8 @@ def spawn(cfg: SpawnConfig) -> int:
                 st = sup.status.get(timeout=0.2)
             except queue.Empty:
                 sup.check_children()
+                continue
+            if not _status_ok(st):  # anyone on the bus can publish there: docs/faults.md
                 continue
             if st["event"] == "progress":
                 err = st["mean_error_m"]
@@ -313,6 +385,18 @@ def spawn(cfg: SpawnConfig) -> int:
     return _finish(sup, cfg, world_rc, interrupted, time.monotonic() - t0)
 
 
+def _status_ok(st: Any) -> bool:
+    """A world status the loop can read: progress needs its fields with the right types."""
+    if not isinstance(st, dict) or not isinstance(st.get("event"), str):
+        return False
+    if st["event"] != "progress":
+        return True
+    num = (int, float)
+    return (isinstance(st.get("step"), int) and isinstance(st.get("sim_time_s"), num)
+            and isinstance(st.get("ticks_per_s"), num)
+            and (st.get("mean_error_m") is None or isinstance(st.get("mean_error_m"), num)))
+
+
 def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted: bool,
             wall_s: float) -> int:
     path = cfg.out / "summary.json"
@@ -322,6 +406,8 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     summary["unexpected_exits"] = sup.unexpected
     summary["launcher_wall_s"] = wall_s
     summary["startup_s"] = sup.startup_s
+    if sup.faultctl is not None:
+        summary.update(sup.faultctl.summary())
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         return 130

@@ -4,7 +4,15 @@ Each tick it publishes to every live robot its own inbox (its detections and the
 of exactly the robots it senses), collects one outbox per robot, integrates, scores ground
 truth (RunLog) and publishes the tick's truth for observers and recorders. Liveliness tokens
 tell it which robot processes exist. Malformed, foreign or spoofed outboxes are counted and
-dropped (an outbox is accepted only on the key of the robot it names).
+dropped (an outbox is accepted only on the key of the robot it names, for a tick whose inbox
+went out, and only the first one per robot and tick: later ones count as duplicates).
+
+Faults (`--faults FILE`, world/faults.py): the world applies the plan with the same
+FaultRunner as the in-process engine, so it never waits for a robot the plan crashed or
+paused and a lockstep fault run stays reproducible; the process-level actions (SIGKILL,
+SIGSTOP, SIGCONT, a fresh robot process, a bad actor's burst) go as JSON lines to the
+launcher over a private pipe (`--control-fd`), never over the bus, where anyone could
+forge them. At a restart the world waits for the fresh robot's liveliness token.
 
     python -m world.node --run RUN --connect tcp/127.0.0.1:7447 --n 11 --steps 1000 --out DIR
 """
@@ -26,6 +34,8 @@ from wire import keys
 from wire.messages import WireError, decode_outbox, encode
 from wire.proc import die_with_parent, stop_event
 from wire.zsession import add_bus_arguments, check_bus_arguments
+from world import faultmetrics
+from world.faults import PROCESS_KINDS, FaultPlan, FaultRunner, describe_event
 from world.runlog import RunLog, write_summary
 from world.world import World, WorldConfig
 
@@ -49,6 +59,8 @@ class WorldNodeConfig:
     out: Path | None
     ready_timeout_s: float
     parent_pid: int | None
+    faults: FaultPlan = field(default_factory=FaultPlan)
+    control_fd: int | None = None  # pipe to the launcher for process-level fault actions
 
 
 @dataclass
@@ -57,6 +69,7 @@ class Counters:
     delivered: int = 0  # valid outboxes applied at their own tick
     late: int = 0  # valid outboxes that arrived after their tick was integrated
     invalid: int = 0  # malformed, wrong schema, wrong key, non-finite, oversized
+    duplicate: int = 0  # a second outbox for one robot and tick (the first one counts)
     missed: int = 0  # (robot, tick) pairs integrated without that robot's outbox
     late_ticks: int = 0  # ticks integrated while some live robot's outbox was missing
     invalid_reasons: dict[str, int] = field(default_factory=dict)
@@ -76,7 +89,9 @@ class Mailbox:
         self.by_tick: dict[int, dict[int, dict[str, Any]]] = {}
         self.latest: dict[int, dict[str, Any]] = {}
         self.integrated = -1  # last tick integrated
+        self.opened = -1  # last tick whose inboxes went out: no honest outbox is ahead of it
         self.c = counters
+        self.conflicts: dict[int, int] = {}  # robot id -> duplicate outboxes on its key
 
     def on_sample(self, key: str, data: bytes) -> None:
         rid = keys.robot_id_of(key, self.run)
@@ -86,6 +101,8 @@ class Mailbox:
             out = decode_outbox(data, expect_id=rid)
             if out["tick"] > self.integrated + 1 + TICK_WINDOW:
                 raise WireError(f"tick {out['tick']} is too far ahead")
+            if out["tick"] > self.opened:
+                raise WireError(f"tick ahead of the open tick: {out['tick']} > {self.opened}")
         except WireError as exc:
             with self.cond:
                 self.c.invalid += 1
@@ -98,8 +115,12 @@ class Mailbox:
         with self.cond:
             if out["tick"] <= self.integrated:
                 self.c.late += 1
+            elif out["id"] in self.by_tick.setdefault(out["tick"], {}):
+                self.c.duplicate += 1  # keys are not authenticated: docs/faults.md
+                self.conflicts[out["id"]] = self.conflicts.get(out["id"], 0) + 1
+                return
             else:
-                self.by_tick.setdefault(out["tick"], {})[out["id"]] = out
+                self.by_tick[out["tick"]][out["id"]] = out
             prev = self.latest.get(out["id"])
             if prev is None or prev["tick"] < out["tick"]:
                 self.latest[out["id"]] = out
@@ -117,12 +138,17 @@ class Mailbox:
                     return
                 self.cond.wait(timeout=min(left, 0.05))
 
-    def take(self, tick: int, realtime: bool, alive: set[int]) -> dict[int, dict[str, Any]]:
-        """The outboxes integrated at `tick`: exact-tick ones; in real-time mode a live robot
-        without one keeps its latest earlier command for up to TICK_WINDOW ticks (a late
-        command applies next tick); a robot that is gone stands still and says nothing."""
+    def open(self, tick: int) -> None:
         with self.cond:
-            outs = self.by_tick.pop(tick, {})
+            self.opened = tick
+
+    def take(self, tick: int, realtime: bool, alive: set[int]) -> dict[int, dict[str, Any]]:
+        """The outboxes integrated at `tick` from the robots in `alive` (sent an inbox and
+        live): exact-tick ones; in real-time mode a live robot without one keeps its latest
+        earlier command for up to TICK_WINDOW ticks (a late command applies next tick); a
+        robot that is gone stands still and says nothing."""
+        with self.cond:
+            outs = {i: o for i, o in self.by_tick.pop(tick, {}).items() if i in alive}
             if realtime:
                 for i, out in self.latest.items():
                     if i not in outs and i in alive and tick - TICK_WINDOW <= out["tick"] < tick:
@@ -141,6 +167,7 @@ class Liveness:
         self.alive: set[int] = set()
         self.events: list[dict[str, Any]] = []
         self.seen: set[int] = set()
+        self.ups: dict[int, int] = {}  # robot id -> liveliness tokens seen appear
 
     def on_sample(self, key: str, put: bool, tick: int) -> None:
         rid = keys.robot_id_of(key)  # the subscription is already limited to this run
@@ -150,6 +177,7 @@ class Liveness:
             if put:
                 self.alive.add(rid)
                 self.seen.add(rid)
+                self.ups[rid] = self.ups.get(rid, 0) + 1
             else:
                 self.alive.discard(rid)
             self.events.append({"tick": tick, "robot": rid, "event": "up" if put else "down"})
@@ -157,6 +185,10 @@ class Liveness:
     def __call__(self) -> set[int]:
         with self.lock:
             return set(self.alive)
+
+    def up_count(self, rid: int) -> int:
+        with self.lock:
+            return self.ups.get(rid, 0)
 
 
 def parse(argv: list[str] | None) -> WorldNodeConfig:
@@ -171,11 +203,40 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     p.add_argument("--rate", type=float, default=None, help="real-time ticks per second")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--ready-timeout", type=float, default=30.0)
+    p.add_argument("--faults", type=Path, default=None,
+                   help="fault plan as JSON (FaultPlan.to_json; the launcher writes it)")
+    p.add_argument("--control-fd", type=int, default=None,
+                   help="pipe to the launcher for process-level fault actions")
     a = p.parse_args(argv)
     check_bus_arguments(p, a)
+    plan = FaultPlan() if a.faults is None else FaultPlan.from_json(a.faults.read_text())
     return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,
                            a.seed, a.route, a.behaviour, a.tuning, a.rate, a.out,
-                           a.ready_timeout, a.parent_pid)
+                           a.ready_timeout, a.parent_pid, plan.check(a.n, a.steps),
+                           a.control_fd)
+
+
+class Control:
+    """The world's half of the private pipe to the launcher: one JSON line per action."""
+
+    def __init__(self, fd: int | None) -> None:
+        self.f = None if fd is None else open(fd, "w", buffering=1)  # noqa: SIM115
+
+    def send(self, ev: dict[str, Any]) -> bool:
+        if self.f is None:
+            return False
+        try:
+            self.f.write(json.dumps(ev) + "\n")
+            return True
+        except OSError:
+            return False
+
+    def close(self) -> None:
+        if self.f is not None:
+            try:
+                self.f.close()
+            except OSError:
+                pass
 
 
 def run(cfg: WorldNodeConfig) -> int:
@@ -212,6 +273,28 @@ def run(cfg: WorldNodeConfig) -> int:
     t_start = time.monotonic()
     code = 0
     log = RunLog(cfg.out, cfg.n, 0, robot_cfg.l_d_m)
+    plan = cfg.faults
+    runner = FaultRunner(plan, world, cfg.seed, 0)
+    trace = faultmetrics.LeaderTrace(world.cfg.sensor.range_m)
+    control = Control(cfg.control_fd)
+
+    def act(k: int, ev: dict[str, Any]) -> None:
+        """Carry out a process-level fault: tell the launcher; at a restart, wait for the
+        fresh robots' liveliness tokens (lockstep must not step them before they listen)."""
+        ups = {i: live.up_count(i) for i in ev["ids"]}
+        ev["detail"]["signalled"] = control.send(ev)
+        status("fault", **ev)
+        print(f"world: {describe_event(ev)}", file=sys.stderr)
+        if ev["kind"] != "restart" or not ev["detail"]["signalled"]:
+            return
+        deadline = time.monotonic() + cfg.ready_timeout_s
+        while any(live.up_count(i) <= ups[i] for i in ev["ids"]) and not stop.is_set():
+            if time.monotonic() > deadline:
+                ev["detail"]["not_up"] = [i for i in ev["ids"] if live.up_count(i) <= ups[i]]
+                print(f"world: restarted robots {ev['detail']['not_up']} not up", file=sys.stderr)
+                return
+            time.sleep(0.005)
+
     try:
         while len(live()) < cfg.n and not stop.is_set():
             if time.monotonic() - t_start > cfg.ready_timeout_s:
@@ -231,7 +314,13 @@ def run(cfg: WorldNodeConfig) -> int:
             if stop.is_set():
                 break
             tick_now[0] = k
-            alive = live()
+            for ev in runner.begin_tick(k):
+                if ev["kind"] in PROCESS_KINDS:
+                    act(k, ev)
+                else:
+                    status("fault", **ev)
+            alive = set(runner.stepped) & live()
+            mail.open(k)
             for i, data in world.inbox_bytes(sorted(alive)).items():
                 pubs[i].put(data)
                 counters.sent += 1
@@ -240,11 +329,13 @@ def run(cfg: WorldNodeConfig) -> int:
             else:
                 next_tick += period
                 time.sleep(max(0.0, next_tick - time.monotonic()))
-            outs = mail.take(k, realtime=period is not None, alive=live())
+            outs = mail.take(k, realtime=period is not None, alive=alive & live())
             n_missing = len(alive - {i for i, o in outs.items() if o["tick"] == k})
             counters.missed += n_missing
             counters.late_ticks += n_missing > 0
-            err = log.record(k, world.poses, outs)
+            err = log.record(k, world.poses, outs, world.present)
+            if plan:
+                trace.record(world.poses, outs, runner.groups_at(k), log.last_sep)
             truth_pub.put(encode({"tick": k, "poses": world.poses.tolist(),
                                   "alive": sorted(alive)}))
             world.apply(outs)
@@ -255,7 +346,7 @@ def run(cfg: WorldNodeConfig) -> int:
                        mean_error_m=None if err != err else err,
                        ticks_per_s=(k + 1) / wall if wall > 0 else 0.0)
         wall = time.perf_counter() - t0
-        log.close_series(world.poses)
+        log.close_series(world.poses, world.present)
         summary = log.summary(
             {"mode": "distributed", "n_robots": cfg.n, "steps": ticks_done, "seed": cfg.seed,
              "dt_s": robot_cfg.dt_s, "route": cfg.route, "behaviour": cfg.behaviour,
@@ -263,9 +354,16 @@ def run(cfg: WorldNodeConfig) -> int:
              f"realtime {cfg.rate_hz} Hz", "interrupted": ticks_done < cfg.steps},
             world.poses,
             {"steps_per_s": ticks_done / wall if wall > 0 else 0.0, "wall_s": wall,
-             "ready_s": ready_s})
+             "ready_s": ready_s}, set(runner.stepped) if plan else None)
+        if plan:
+            summary.update(faultmetrics.report(runner, trace, log, world.poses, world.present,
+                                               world.cfg.dt_s))
+            if cfg.out is not None:
+                faultmetrics.write_leaders_csv(cfg.out / "leaders.csv", trace)
         with mail.cond:  # the zenoh threads may still be counting
             summary["messages"] = asdict(counters)
+            summary["messages"]["duplicate_by_robot"] = {
+                str(i): c for i, c in sorted(mail.conflicts.items())}
         with live.lock:
             summary["liveliness_events"] = list(live.events)
         if cfg.out is not None:
@@ -273,6 +371,7 @@ def run(cfg: WorldNodeConfig) -> int:
         status("done", steps=ticks_done, interrupted=ticks_done < cfg.steps)
         code = 0 if ticks_done == cfg.steps else 130
     finally:
+        control.close()
         for obj in (token, *subs, truth_pub, status_pub, *pubs.values()):
             try:
                 obj.undeclare()

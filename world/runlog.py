@@ -93,8 +93,9 @@ class RunLog:
                 f.close()
 
     def summary(self, base: dict[str, Any], final_poses: np.ndarray,
-                timing: dict[str, float]) -> dict[str, Any]:
-        problems = metrics.v_problems(self.leader, self.targets, self.sides)
+                timing: dict[str, float], alive: set[int] | None = None) -> dict[str, Any]:
+        """`alive`: the robots still running (faults); the V is judged over them only."""
+        problems = metrics.v_problems(self.leader, self.targets, self.sides, alive)
         return {
             **base,
             "mean_error_m": metrics.tail_mean(self.mean_tracked),

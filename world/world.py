@@ -49,6 +49,8 @@ class World:
         self.present = np.ones(cfg.n_robots, dtype=bool)  # bodies in the world
         self.broadcasts: dict[int, dict[str, Any]] = {}
         self.tick = 0
+        self.links: Any = None  # a world.faults.LinkModel: drops, delays, partitions
+        self.sent: dict[int, dict[int, dict[str, Any]]] = {}  # with links: tick -> broadcasts
 
     @property
     def t_s(self) -> float:
@@ -61,6 +63,8 @@ class World:
         """Tick k's encoded inbox for each id in `to` (default: every robot): its detections
         and the broadcasts of exactly the robots it senses, each broadcast encoded once."""
         dets = self.detections()
+        if self.links is not None:
+            return self._inbox_bytes_links(dets, self.ids if to is None else to)
         bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
         out = {}
         for i in self.ids if to is None else to:
@@ -68,6 +72,28 @@ class World:
             ids = [j for j, _, _ in dets[i] if j in bc_bytes]
             out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
                                   det, ids, bc_bytes)
+        return out
+
+    def _inbox_bytes_links(self, dets: list[list[sensing.Detection]],
+                           to: list[int]) -> dict[int, bytes]:
+        """inbox_bytes under faults: j's broadcast reaching i now is the one the LinkModel
+        picks (sent 1 + delay ticks ago, not dropped, not cut by a partition)."""
+        groups = self.links.groups_at(self.tick)
+        enc: dict[tuple[int, int], bytes] = {}
+        out = {}
+        for i in to:
+            det = [[j, r, b] for j, r, b in dets[i]]
+            ids, per = [], {}
+            for j, _, _ in dets[i]:
+                s = self.links.pick(self.tick, j, i, self.sent, groups)
+                if s is None:
+                    continue
+                if (s, j) not in enc:
+                    enc[(s, j)] = encode(self.sent[s][j])
+                ids.append(j)
+                per[j] = enc[(s, j)]
+            out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
+                                  det, ids, per)
         return out
 
     def apply(self, outboxes: dict[int, dict[str, Any]]) -> None:
@@ -79,5 +105,9 @@ class World:
             cmd[i] = out["cmd"]
             new_bc[i] = out["bc"]
         self.broadcasts = new_bc
+        if self.links is not None:
+            self.sent[self.tick] = new_bc
+            for old in [t for t in self.sent if t < self.tick - self.links.max_delay]:
+                del self.sent[old]
         self.poses = kinematics.step(self.poses, cmd, self.cfg.dt_s, self.cfg.limits)
         self.tick += 1
