@@ -37,6 +37,7 @@ REAPPROACH_DONE_M = 0.15
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
 LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
+BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed")
@@ -145,12 +146,13 @@ class Robot:
         self.lid = -1  # id of the leader whose heading I relay (-1 none)
         self.cand = -1  # candidate I support in an election, and its rank (-1: none)
         self.crank = -1
+        self.bc_heard: dict[int, tuple[int, dict[str, Any]]] = {}  # id -> (tick, last bc)
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
         """Decide this tick's command and broadcast from this tick's inbox."""
         heading = float(inbox["heading"])
-        seen = self._seen(inbox)
+        seen = self._seen_held(inbox)
         if self.leader:
             v, w = self._lead(heading)
         else:
@@ -165,6 +167,24 @@ class Robot:
         self.last_heading = heading
         self.seq += 1
         return self._outbox(inbox["tick"], v, w, heading)
+
+    def _seen_held(self, inbox: dict[str, Any]) -> list[Seen]:
+        """Neighbours, with the last broadcast heard from each kept for BC_HOLD_TICKS when
+        this tick's is missing (a lost or late message, docs/faults.md): a body sensed
+        without news is not at once a stranger (its target, wing, formed flag)."""
+        tick = int(inbox["tick"])
+        seen = self._seen(inbox)
+        cache = self.bc_heard
+        out = []
+        for s in seen:
+            if s.bc is not None:
+                cache[s.id] = (tick, s.bc)
+            else:
+                held = cache.get(s.id)
+                if held is not None and tick - held[0] <= BC_HOLD_TICKS:
+                    s = s._replace(bc=held[1])
+            out.append(s)
+        return out
 
     @staticmethod
     def _seen(inbox: dict[str, Any]) -> list[Seen]:
