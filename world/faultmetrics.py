@@ -14,7 +14,7 @@ Definitions (ticks k >= the event's step S; "alive" = robots that sent an outbox
 - detection: the first tick something is noticed, for leadership events only (a crash or
   pause of a robot that led, a partition, a heal); other events report None;
 - election: the first tick from which "settled" holds for ELECTION_STABLE_TICKS ticks in a row,
-  reported only for events that were noticed;
+  before the next event, reported only for events that were noticed;
 - recovery: the first tick from which the swarm-mean error (every alive follower tracking)
   stays below 0.1 m until the next event or the end of the run.
 """
@@ -109,9 +109,9 @@ class LeaderTrace:
         return out
 
 
-def _first_stable(flags: list[bool], start: int, stable: int) -> int | None:
+def _first_stable(flags: list[bool], start: int, end: int, stable: int) -> int | None:
     run = 0
-    for k in range(start, len(flags)):
+    for k in range(start, min(end, len(flags))):
         run = run + 1 if flags[k] else 0
         if run >= stable:
             return k - run + 1
@@ -162,7 +162,7 @@ def fault_metrics(events: list[dict[str, Any]], trace: LeaderTrace, mean_err: li
         lead = leadership_event(ev, trace)
         det = next((k for k in range(s, min(nxt, len(trace.lid)))
                     if trace.noticed_at(k, base)), None) if lead else None
-        el = _first_stable(trace.settled, s, ELECTION_STABLE_TICKS) if det is not None else None
+        el = None if det is None else _first_stable(trace.settled, s, nxt, ELECTION_STABLE_TICKS)
         rec = recovery_step(mean_err, s, nxt)
 
         def secs(k: int | None, s: int = s) -> float | None:

@@ -1,0 +1,411 @@
+"""Fault injection: the pure model, both engines, and real processes over a real Zenoh router."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from bus import router, start, stop
+
+from launcher import cli
+from launcher.engine import RunConfig, run_inprocess
+from wire import keys
+from wire.messages import decode_inbox
+from world.faultmetrics import LeaderTrace, components, fault_metrics, recovery_step, settled
+from world.faults import (
+    KINDS,
+    Crash,
+    Drop,
+    FaultPlan,
+    Latency,
+    LinkModel,
+    Partition,
+    delivery_fate,
+    kind_of,
+    load_scenario,
+)
+from world.world import World, WorldConfig
+
+pytestmark = pytest.mark.timeout(240)
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE = ROOT / "scenarios" / "example.toml"
+ELECTION_PENDING = pytest.mark.xfail(
+    strict=False, reason="needs the leader election (issue 5, robot side), not on this branch")
+
+
+# -- the plan -----------------------------------------------------------------------------------
+def test_example_scenario_has_every_kind_and_round_trips() -> None:
+    plan = load_scenario(EXAMPLE).check(11, 1200)
+    assert {kind_of(f) for f in plan.faults} == set(KINDS)
+    assert FaultPlan.from_json(plan.to_json()) == plan
+
+
+BAD_SCENARIOS = [
+    ('[[fault]]\nkind = "meteor"\nstep = 1', "unknown fault kind 'meteor'"),
+    ('[[fault]]\nkind = "crash"\nids = [99]\nstep = 1', "robot id 99 in ids is not in [0, 4]"),
+    ('[[fault]]\nkind = "crash"\nids = [1]\nstep = 5000', "step 5000 is not in [0, 999]"),
+    ('[[fault]]\nkind = "drop"\np = 1.5\nstep = 0', "p 1.5 is not in [0, 1]"),
+    ('[[fault]]\nkind = "restart"\nids = [2]\nstep = 10', "robot 2 is not crashed before step 10"),
+    ('[[fault]]\nkind = "pause"\nids = [2]\nstep = 10\nuntil = 5', "until 5 is not in [11, 1000]"),
+    ('[[fault]]\nkind = "crash"\nids = [1]\nstep = 1\ncolour = "red"', "unknown key 'colour'"),
+    ('[[fault]]\nkind = "latency"\nstep = 1', "missing key 'ticks'"),
+    ('[[fault]]\nkind = "badactor"\nmode = "nice"\nstep = 1', "mode must be one of"),
+    ('[[fault]]\nkind = "crash"\nids = [1]\nstep = 1\n[[fault]]\nkind = "crash"\nids = [1]\n'
+     'step = 2', "robot 1 is already crashed at step 1"),
+    ('[[fault]]\nkind = "crash"\nids = [1]\nstep = 1\nremove = true\n[[fault]]\n'
+     'kind = "restart"\nids = [1]\nstep = 2', "body was removed"),
+    ("this is = not toml [", "not TOML"),
+    ("[run]\nn = 3", "unknown top-level key 'run'"),
+]
+
+
+@pytest.mark.parametrize("text,needle", BAD_SCENARIOS)
+def test_bad_scenario_is_one_line_and_exit_2(tmp_path: Path, capsys: Any, text: str,
+                                             needle: str) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    out = tmp_path / "o"
+    with pytest.raises(SystemExit) as e:
+        cli.main(["simulate", "--n", "5", "--steps", "1000", "--scenario", str(f), "--out",
+                  str(out), "--quiet"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("launcher: error: ") and needle in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args", [["--kill", "3"], ["--kill", "9@10"], ["--drop", "2"],
+                                  ["--kill-leader-at", "5000"], ["--jitter", "2"],
+                                  ["--scenario", "/nonexistent.toml"]])
+def test_bad_fault_options_in_a_real_process(args: list[str], tmp_path: Path) -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", "5", "--steps",
+                        "100", "--out", str(tmp_path / "o"), *args], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert not (tmp_path / "o").exists()
+
+
+# -- deliveries ---------------------------------------------------------------------------------
+def test_fates_depend_on_seed_and_tick_only() -> None:
+    plan = FaultPlan((Drop(0, 0.3), Latency(0, 2, jitter=3)))
+    a, b = LinkModel(plan, 9, 5), LinkModel(plan, 9, 5)
+    fa = [a.fates(s) for s in range(60)]
+    fb = [b.fates(s) for s in reversed(range(60))][::-1]  # another order, same fates
+    for (da, la), (db, lb) in zip(fa, fb, strict=True):
+        assert (da == db).all() and (la == lb).all()
+    c = LinkModel(plan, 9, 6).fates(7)
+    assert not ((c[0] == fa[7][0]).all() and (c[1] == fa[7][1]).all())
+    rate = np.mean([d.mean() for d, _ in fa])
+    assert 0.27 <= rate <= 0.33
+    delays = np.concatenate([lat.ravel() for _, lat in fa])
+    assert set(delays.tolist()) == {2, 3, 4, 5}
+    d7, l7 = fa[7]
+    assert delivery_fate(plan, 9, 5, 7, 1, 2) == (None if d7[1, 2] else int(l7[1, 2]))
+
+
+def test_link_faults_only_where_and_when_asked() -> None:
+    m = LinkModel(FaultPlan((Drop(10, 1.0, until=20, src=(1,), dst=(2, 3)),)), 5, 1)
+    d, _ = m.fates(15)
+    assert d[1, 2] and d[1, 3] and d.sum() == 2
+    assert not m.fates(9)[0].any() and not m.fates(20)[0].any()
+    p = LinkModel(FaultPlan((Partition(5, ((0, 1), (2,)), until=10),)), 5, 1)
+    g = p.groups_at(7)
+    assert g is not None and g[0] == g[1] != g[2] and g[3] == g[4] not in (g[0], g[2])
+    assert p.groups_at(4) is None and p.groups_at(10) is None
+
+
+def test_world_delivers_a_broadcast_ticks_late() -> None:
+    """Latency 2: what robot j sent at tick s reaches its neighbours at s + 3."""
+    world = World(WorldConfig(n_robots=4), 1)
+    world.links = LinkModel(FaultPlan((Latency(0, 2),)), 4, 1)
+    for k in range(8):
+        for i, data in world.inbox_bytes().items():
+            inbox = decode_inbox(data, expect_to=i, check_content=False)
+            assert inbox["det"], "placement puts 4 robots in range"
+            got = {j: bc["sent"] for j, bc in inbox["bc"]}
+            want = {j: k - 3 for j, _, _ in inbox["det"]} if k >= 3 else {}
+            assert got == want
+        world.apply({i: {"cmd": [0.0, 0.0], "bc": {"sent": k}} for i in world.ids})
+
+
+# -- metrics on synthetic broadcasts ---------------------------------------------------------------
+def _outs(spec: dict[int, tuple[str, int, int]]) -> dict[int, dict[str, Any]]:
+    return {i: {"bc": {"role": r, "lid": lid, "cand": c}} for i, (r, lid, c) in spec.items()}
+
+
+def test_metrics_of_a_leader_loss_and_election() -> None:
+    poses = np.array([[x, 0.0, 0.0] for x in (0.0, 1.0, 2.0, 3.0)])
+    trace = LeaderTrace(10.0)
+    for k in range(40):
+        if k < 10:
+            spec = {0: ("leader", 0, -1), **{i: ("follower", 0, -1) for i in (1, 2, 3)}}
+        elif k < 15:  # 0 is dead; the others still relay it
+            spec = {i: ("follower", 0, -1) for i in (1, 2, 3)}
+        elif k < 20:  # they notice and elect 1
+            spec = {i: ("follower", -1, 1) for i in (1, 2, 3)}
+        else:
+            spec = {1: ("leader", 1, -1), 2: ("follower", 1, -1), 3: ("follower", 1, -1)}
+        trace.record(poses, _outs(spec))
+    err = [0.05] * 10 + [0.5] * 20 + [0.05] * 10
+    ev = {"step": 10, "kind": "crash", "ids": [0], "detail": {"leader": False}}
+    f = fault_metrics([ev], trace, err, err, 0.1)[0]
+    assert f["leadership"] and f["detection_step"] == 15 and f["election_step"] == 20
+    assert f["recovery_step"] == 30 and math.isclose(f["recovery_s"], 2.0)
+    assert math.isclose(f["error_before_m"], 0.05) and math.isclose(f["error_after_m"], 0.275)
+    assert trace.leader_changes() == [[0, [0]], [10, []], [20, [1]]]
+    follower = {"step": 10, "kind": "crash", "ids": [3], "detail": {}}
+    g = fault_metrics([follower], trace, err, err, 0.1)[0]
+    assert not g["leadership"] and g["detection_step"] is None and g["election_step"] is None
+
+
+def test_settled_means_one_leader_per_component() -> None:
+    poses = np.array([[0.0, 0, 0], [1.0, 0, 0], [50.0, 0, 0], [51.0, 0, 0]])
+    two = _outs({0: ("leader", 0, -1), 1: ("follower", 0, -1), 2: ("leader", 2, -1),
+                 3: ("follower", 2, -1)})
+    bcs = {i: o["bc"] for i, o in two.items()}
+    assert components(poses, [0, 1, 2, 3], 10.0) == [[0, 1], [2, 3]]
+    assert settled(components(poses, [0, 1, 2, 3], 10.0), bcs)
+    near = poses.copy()
+    near[2:, 0] = [2.0, 3.0]  # the parts meet: two leaders in one component
+    assert not settled(components(near, [0, 1, 2, 3], 10.0), bcs)
+    cut = components(near, [0, 1, 2, 3], 10.0, np.array([0, 0, 1, 1]))  # a partition
+    assert cut == [[0, 1], [2, 3]] and settled(cut, bcs)
+    stale = {**bcs, 3: {"role": "follower", "lid": 0, "cand": -1}}
+    assert not settled(cut, stale)
+
+
+def test_recovery_needs_the_error_to_stay_under() -> None:
+    e = [0.5, 0.05, 0.5, 0.05, 0.05, math.nan, 0.05, 0.05]
+    assert recovery_step(e, 0, 5) == 3
+    assert recovery_step(e, 0, 8) == 6
+    assert recovery_step(e, 0, 6) is None
+
+
+# -- the in-process engine ----------------------------------------------------------------------
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_inprocess_crash_leaves_a_silent_still_body(tmp_path: Path) -> None:
+    plan = FaultPlan((Crash(100, (3,)), Crash(100, (5,), remove=True)))
+    s = run_inprocess(RunConfig(7, 200, 2), tmp_path, plan=plan)
+    poses = [r for r in _rows(tmp_path / "poses.csv") if r["id"] == "3"]
+    assert len({(r["x"], r["y"], r["theta"]) for r in poses[100:]}) == 1  # stands still
+    assert len({(r["x"], r["y"]) for r in poses[:100]}) > 1
+    assert s["bodies"]["3"] == {"state": "crashed", "present": True,
+                                "seen_by": s["bodies"]["3"]["seen_by"]}
+    assert s["bodies"]["3"]["seen_by"], "the body is still sensed"
+    assert s["bodies"]["5"]["present"] is False and s["bodies"]["5"]["seen_by"] == []
+    steps_3 = {int(r["step"]) for r in _rows(tmp_path / "robots.csv") if r["id"] == "3"}
+    assert max(steps_3) == 99  # no outbox after the crash
+    assert [e["kind"] for e in s["events"]] == ["crash", "crash"]
+
+
+# -- real processes -----------------------------------------------------------------------------
+def spawn(tmp: Path, *args: str, timeout: float = 180) -> tuple[int, dict[str, Any], str]:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out", str(tmp),
+                        "--quiet", *args], capture_output=True, text=True, timeout=timeout)
+    return p.returncode, json.loads((tmp / "summary.json").read_text()), p.stderr
+
+
+def robot_procs(s: dict[str, Any], rid: int) -> list[dict[str, Any]]:
+    return [p for p in s["processes"] if p["role"] == "robot" and p["id"] == rid]
+
+
+@pytest.fixture(scope="module")
+def leader_kill(tmp_path_factory: Any) -> dict[str, Any]:
+    """N = 11, leader killed at step 300 of 1200 (the issue's figure run)."""
+    rc, s, err = spawn(tmp_path_factory.mktemp("lk"), "--n", "11", "--steps", "1200",
+                       "--seed", "1", "--kill-leader-at", "300")
+    assert rc == 0, err
+    return s
+
+
+def test_leader_kill_is_a_real_sigkill_and_the_body_stays(leader_kill: dict[str, Any]) -> None:
+    s = leader_kill
+    (p0,) = robot_procs(s, 0)
+    assert p0["signal"] == "SIGKILL" and p0["fault"] == "crash"
+    assert s["unexpected_exits"] == []
+    assert all(p.get("exit_code") == 0 for p in s["processes"] if p is not p0)
+    (act,) = s["fault_actions"]
+    assert act["kind"] == "crash" and act["id"] == 0 and act["signal"] == "SIGKILL"
+    (ev,) = s["events"]
+    assert ev["kind"] == "crash" and ev["ids"] == [0] and ev["step"] == 300
+    assert ev["detail"]["leader"] and ev["detail"]["signalled"]
+    assert s["bodies"]["0"]["present"] and len(s["bodies"]["0"]["seen_by"]) >= 3
+    m = s["messages"]
+    assert m["sent"] == m["delivered"] == 11 * 300 + 10 * 900 and m["missed"] == 0
+    ref = run_inprocess(RunConfig(11, 1200, 1), None,
+                        plan=FaultPlan((Crash(300, "leader"),)))
+    assert s["final_poses"] == ref["final_poses"]  # a lockstep fault run is reproducible
+    assert s["faults"] == ref["faults"]
+
+
+@ELECTION_PENDING
+def test_leader_kill_one_new_leader_and_the_v_reforms(leader_kill: dict[str, Any]) -> None:
+    f = leader_kill["faults"][0]
+    assert f["election_s"] is not None and f["election_s"] <= 3.0
+    assert len(f["leaders_at_end"]) == 1 and f["leaders_at_end"] != [0]
+    assert f["recovery_s"] is not None and f["recovery_s"] <= 40.0
+    assert leader_kill["min_separation_after_formed_m"] >= 0.5
+
+
+def test_three_followers_killed_at_once_the_rest_reform(tmp_path: Path) -> None:
+    rc, s, err = spawn(tmp_path, "--n", "11", "--steps", "1200", "--seed", "1",
+                       *("--kill", "3@300", "--kill", "4@300", "--kill", "5@300"))
+    assert rc == 0, err
+    for i in (3, 4, 5):
+        assert robot_procs(s, i)[0]["signal"] == "SIGKILL"
+    assert s["unexpected_exits"] == [] and len(s["events"]) == 3
+    f = s["faults"][0]
+    assert f["recovery_s"] is not None and f["error_after_m"] < 0.05  # measured 0.007 m
+    assert s["valid_v"], s["v_problems"]  # over the 8 robots left
+    assert s["min_separation_after_formed_m"] >= 0.5
+
+
+@pytest.mark.parametrize("args,kind", [(["--drop", "0.2"], "dropped"),
+                                       (["--latency", "5"], "delayed")])
+def test_lossy_or_late_links_still_converge(tmp_path: Path, args: list[str], kind: str) -> None:
+    rc, s, err = spawn(tmp_path, "--n", "7", "--steps", "600", "--seed", "2", *args)
+    assert rc == 0, err
+    assert s["convergence_step"] is not None and s["mean_error_m"] <= 0.05  # 0.016 measured
+    links = s["links"]
+    if kind == "dropped":
+        assert 0.17 <= links["dropped"] / (links["dropped"] + links["delivered"]) <= 0.23
+    else:
+        assert links["delayed"] == links["delivered"] > 0
+
+
+def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
+    """Every fault kind in one lockstep run: the same trajectories as in one process."""
+    rc, s, err = spawn(tmp_path, "--n", "11", "--steps", "1000", "--seed", "3", "--scenario",
+                       str(EXAMPLE))
+    assert rc == 0, err
+    ref = run_inprocess(RunConfig(11, 1000, 3), None, plan=load_scenario(EXAMPLE))
+    assert s["final_poses"] == ref["final_poses"]
+    assert s["links"] == ref["links"] and s["leaders_over_time"] == ref["leaders_over_time"]
+    assert [(e["step"], e["kind"], e["ids"]) for e in s["events"]] == \
+        [(e["step"], e["kind"], e["ids"]) for e in ref["events"]]
+    assert [(a["kind"], a["id"]) for a in s["fault_actions"]] == [
+        ("pause", 4), ("resume", 4), ("crash", 7), ("restart", 7), ("badactor", 3), ("crash", 0)]
+    old7, new7 = robot_procs(s, 7)
+    assert old7["signal"] == "SIGKILL" and new7["restart"] and new7["exit_code"] == 0
+    assert s["messages"]["invalid"] == 10  # the malformed burst on robot 3's outbox key
+
+
+def test_paused_and_restarted_robots_rejoin(tmp_path: Path) -> None:
+    plan = tmp_path / "p.toml"
+    plan.write_text('[[fault]]\nkind = "pause"\nids = [2]\nstep = 300\nuntil = 400\n'
+                    '[[fault]]\nkind = "crash"\nids = [4]\nstep = 300\n'
+                    '[[fault]]\nkind = "restart"\nids = [4]\nstep = 450\n')
+    rc, s, err = spawn(tmp_path / "o", "--n", "7", "--steps", "1000", "--seed", "2",
+                       "--scenario", str(plan))
+    assert rc == 0, err
+    assert [(a["kind"], a["id"], a.get("signal")) for a in s["fault_actions"]] == [
+        ("pause", 2, "SIGSTOP"), ("crash", 4, "SIGKILL"), ("resume", 2, "SIGCONT"),
+        ("restart", 4, None)]
+    assert "not_up" not in s["events"][3]["detail"]
+    rows = _rows(tmp_path / "o" / "robots.csv")
+    for rid in (2, 4):
+        tail = [float(r["err"]) for r in rows if r["id"] == str(rid) and int(r["step"]) >= 900]
+        assert len(tail) == 100 and max(tail) < 0.1, (rid, max(tail))
+    paused = [int(r["step"]) for r in rows if r["id"] == "2" and 300 <= int(r["step"]) < 400]
+    assert paused == []  # a stopped process sends nothing
+
+
+def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
+    """An observer on the bus reads every inbox: no broadcast crosses the cut while it lasts."""
+    n, steps, run = 7, 500, "part"
+    scen = tmp_path / "p.toml"
+    scen.write_text('[[fault]]\nkind = "partition"\ngroups = [[0, 1, 2]]\nstep = 150\n'
+                    'until = 350\n')
+    group = {i: 0 if i < 3 else 1 for i in range(n)}
+    cross = {"during": 0, "outside": 0}
+    lock = threading.Lock()
+    with router() as (sess, ep):
+        def on_in(sample: Any) -> None:
+            msg = decode_inbox(sample.payload.to_bytes())
+            c = sum(group[j] != group[msg["to"]] for j, _ in msg["bc"])
+            with lock:
+                cross["during" if 150 <= msg["tick"] < 350 else "outside"] += c
+
+        sub = sess.declare_subscriber(keys.all_robot_in(run), on_in)
+        world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
+                      "--steps", str(steps), "--seed", "3", "--out", str(tmp_path / "o"),
+                      "--quiet", "--scenario", str(scen))
+        robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
+                       f"0-{n - 1}", "--seed", "3")
+        try:
+            assert world.wait(timeout=120) == 0
+            assert robots.wait(timeout=30) == 0
+        finally:
+            stop([world, robots])
+            sub.undeclare()
+    assert cross["during"] == 0 and cross["outside"] > 100
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["links"]["partitioned"] > 0
+    assert [e["kind"] for e in s["events"]] == ["partition", "heal"]
+    trace = {k: ids for k, ids in s["leaders_over_time"]}
+    assert trace == {0: [0]}  # until the election lands: one leader, in group 0 only
+
+
+@ELECTION_PENDING
+def test_partition_one_leader_per_group_then_one_in_all() -> None:
+    s = run_inprocess(RunConfig(11, 1200, 1), None, plan=FaultPlan((
+        Partition(300, ((0, 1, 2, 3, 4),), until=700),)))
+    split, heal = s["faults"]
+    assert split["election_s"] is not None and heal["election_s"] is not None
+    changes = s["leaders_over_time"]
+    for k in range(split["election_step"], 700):  # one per group while split
+        assert len([ids for t, ids in changes if t <= k][-1]) == 2, k
+    assert len(heal["leaders_at_end"]) == 1
+
+
+def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
+    """Malformed messages are counted and dropped; spoofed outboxes on a robot's key are
+    caught as duplicates (not prevented); forged statuses cannot make the launcher signal
+    anything, but a forged "done" does stop the robots."""
+    scen = tmp_path / "b.toml"
+    scen.write_text('[[fault]]\nkind = "badactor"\nmode = "malformed"\ntarget = 1\ncount = 20\n'
+                    'step = 100\n[[fault]]\nkind = "badactor"\nmode = "spoof"\ntarget = 2\n'
+                    'count = 30\nstep = 200\n[[fault]]\nkind = "badactor"\nmode = "status"\n'
+                    'target = 0\ncount = 1\nstep = 450\n')
+    rc, s, err = spawn(tmp_path / "o", "--n", "5", "--steps", "600", "--seed", "2",
+                       "--scenario", str(scen))
+    assert rc == 0, err
+    reports = {r["mode"]: r for r in s["badactor"]}
+    assert set(reports) == {"malformed", "spoof", "status"}
+    m = s["messages"]
+    on_out = sum(v for k, v in reports["malformed"]["sent"].items() if k.endswith("/out"))
+    assert on_out == 10 and m["invalid"] == on_out
+    assert len(reports["spoof"]["ticks"]) == 30
+    assert m["duplicate"] + m["late"] == 30  # each spoofed tick: one outbox too many
+    assert set(m["duplicate_by_robot"]) <= {"2"}
+    assert not any("signal" in a for a in s["fault_actions"])  # forged "fault": ignored
+    assert not any(p.get("signal") == "SIGKILL" for p in s["processes"])
+    assert all(p.get("exit_code") == 0 for p in s["processes"] if p["role"] == "robot")
+    assert m["delivered"] < 5 * 600  # the forged "done" sent the robots home early
+
+
+def test_bad_actor_forged_inbox_silences_a_robot(tmp_path: Path) -> None:
+    """A forged inbox with a far-future tick: the robot drops every later real inbox as
+    stale (real-time mode, so the world does not wait for it)."""
+    scen = tmp_path / "b.toml"
+    scen.write_text('[[fault]]\nkind = "badactor"\nmode = "inbox"\ntarget = 2\ncount = 1\n'
+                    'step = 40\n')
+    rc, s, err = spawn(tmp_path / "o", "--n", "3", "--steps", "200", "--rate", "50",
+                       "--scenario", str(scen))
+    assert rc == 0, err
+    rows = _rows(tmp_path / "o" / "robots.csv")
+    last = max(int(r["step"]) for r in rows if r["id"] == "2")
+    assert 40 <= last < 60  # robot 2 said nothing after the forged inbox
+    assert max(int(r["step"]) for r in rows if r["id"] == "1") == 199
