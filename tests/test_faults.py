@@ -37,8 +37,6 @@ from world.world import World, WorldConfig
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "scenarios" / "example.toml"
-ELECTION_PENDING = pytest.mark.xfail(
-    strict=False, reason="needs the leader election (issue 5, robot side), not on this branch")
 
 
 # -- the plan -----------------------------------------------------------------------------------
@@ -250,12 +248,15 @@ def test_leader_kill_is_a_real_sigkill_and_the_body_stays(leader_kill: dict[str,
     assert s["faults"] == ref["faults"]
 
 
-@ELECTION_PENDING
 def test_leader_kill_one_new_leader_and_the_v_reforms(leader_kill: dict[str, Any]) -> None:
     f = leader_kill["faults"][0]
-    assert f["election_s"] is not None and f["election_s"] <= 3.0
-    assert len(f["leaders_at_end"]) == 1 and f["leaders_at_end"] != [0]
-    assert f["recovery_s"] is not None and f["recovery_s"] <= 40.0
+    assert f["detection_s"] is not None and f["detection_s"] <= f["election_s"] <= 3.0  # 2.2
+    (new,) = f["leaders_at_end"]
+    assert new != 0
+    changes = leader_kill["leaders_over_time"]
+    assert all(len(ids) <= 1 for _, ids in changes)  # never two at once: the swarm is whole
+    assert f["recovery_s"] is not None and f["recovery_s"] <= 40.0  # 34.3 s measured
+    assert f["error_after_m"] < 0.05
     assert leader_kill["min_separation_after_formed_m"] >= 0.5
 
 
@@ -275,9 +276,9 @@ def test_three_followers_killed_at_once_the_rest_reform(tmp_path: Path) -> None:
 @pytest.mark.parametrize("args,kind", [(["--drop", "0.2"], "dropped"),
                                        (["--latency", "5"], "delayed")])
 def test_lossy_or_late_links_still_converge(tmp_path: Path, args: list[str], kind: str) -> None:
-    rc, s, err = spawn(tmp_path, "--n", "7", "--steps", "600", "--seed", "2", *args)
+    rc, s, err = spawn(tmp_path, "--n", "7", "--steps", "600", "--seed", "1", *args)
     assert rc == 0, err
-    assert s["convergence_step"] is not None and s["mean_error_m"] <= 0.05  # 0.016 measured
+    assert s["convergence_step"] is not None and s["mean_error_m"] <= 0.05  # 0.011 measured
     links = s["links"]
     if kind == "dropped":
         assert 0.17 <= links["dropped"] / (links["dropped"] + links["delivered"]) <= 0.23
@@ -323,11 +324,12 @@ def test_paused_and_restarted_robots_rejoin(tmp_path: Path) -> None:
 
 
 def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
-    """An observer on the bus reads every inbox: no broadcast crosses the cut while it lasts."""
-    n, steps, run = 7, 500, "part"
+    """An observer on the bus reads every inbox: no broadcast crosses the cut while it lasts;
+    each part has one leader while split, and the healed swarm one in all."""
+    n, steps, run = 7, 900, "part"
     scen = tmp_path / "p.toml"
-    scen.write_text('[[fault]]\nkind = "partition"\ngroups = [[0, 1, 2]]\nstep = 150\n'
-                    'until = 350\n')
+    scen.write_text('[[fault]]\nkind = "partition"\ngroups = [[0, 1, 2]]\nstep = 500\n'
+                    'until = 700\n')
     group = {i: 0 if i < 3 else 1 for i in range(n)}
     cross = {"during": 0, "outside": 0}
     lock = threading.Lock()
@@ -336,7 +338,7 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
             msg = decode_inbox(sample.payload.to_bytes())
             c = sum(group[j] != group[msg["to"]] for j, _ in msg["bc"])
             with lock:
-                cross["during" if 150 <= msg["tick"] < 350 else "outside"] += c
+                cross["during" if 500 <= msg["tick"] < 700 else "outside"] += c
 
         sub = sess.declare_subscriber(keys.all_robot_in(run), on_in)
         world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
@@ -354,20 +356,17 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["links"]["partitioned"] > 0
     assert [e["kind"] for e in s["events"]] == ["partition", "heal"]
-    trace = {k: ids for k, ids in s["leaders_over_time"]}
-    assert trace == {0: [0]}  # until the election lands: one leader, in group 0 only
-
-
-@ELECTION_PENDING
-def test_partition_one_leader_per_group_then_one_in_all() -> None:
-    s = run_inprocess(RunConfig(11, 1200, 1), None, plan=FaultPlan((
-        Partition(300, ((0, 1, 2, 3, 4),), until=700),)))
     split, heal = s["faults"]
-    assert split["election_s"] is not None and heal["election_s"] is not None
+    assert split["election_s"] is not None and split["election_s"] <= 3.0  # 2.1 s measured
     changes = s["leaders_over_time"]
-    for k in range(split["election_step"], 700):  # one per group while split
-        assert len([ids for t, ids in changes if t <= k][-1]) == 2, k
-    assert len(heal["leaders_at_end"]) == 1
+
+    def leaders_at(k: int) -> list[int]:
+        return [ids for t, ids in changes if t <= k][-1]
+
+    for k in range(split["election_step"], 700):  # one leader in each part
+        assert sorted(group[i] for i in leaders_at(k)) == [0, 1], k
+    assert heal["election_s"] is not None
+    assert all(len(leaders_at(k)) == 1 for k in range(heal["election_step"], steps))
 
 
 def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
