@@ -296,8 +296,11 @@ def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
     assert s["links"] == ref["links"] and s["leaders_over_time"] == ref["leaders_over_time"]
     assert [(e["step"], e["kind"], e["ids"]) for e in s["events"]] == \
         [(e["step"], e["kind"], e["ids"]) for e in ref["events"]]
+    last = ref["events"][-1]  # "leader" at step 900: whoever leads after the partition
+    assert last["kind"] == "crash" and last["detail"]["leader"] and len(last["ids"]) == 1
     assert [(a["kind"], a["id"]) for a in s["fault_actions"]] == [
-        ("pause", 4), ("resume", 4), ("crash", 7), ("restart", 7), ("badactor", 3), ("crash", 0)]
+        ("pause", 4), ("resume", 4), ("crash", 7), ("restart", 7), ("badactor", 3),
+        ("crash", last["ids"][0])]
     old7, new7 = robot_procs(s, 7)
     assert old7["signal"] == "SIGKILL" and new7["restart"] and new7["exit_code"] == 0
     assert s["messages"]["invalid"] == 10  # the malformed burst on robot 3's outbox key
@@ -389,6 +392,8 @@ def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
     assert len(reports["spoof"]["ticks"]) == 30
     assert m["duplicate"] + m["late"] == 30  # each spoofed tick: one outbox too many
     assert set(m["duplicate_by_robot"]) <= {"2"}
+    # it wins the race in practice (it answers in microseconds): robot 2 "leads" for ticks
+    assert any(2 in ids for _, ids in s["leaders_over_time"])
     assert not any("signal" in a for a in s["fault_actions"])  # forged "fault": ignored
     assert not any(p.get("signal") == "SIGKILL" for p in s["processes"])
     assert all(p.get("exit_code") == 0 for p in s["processes"] if p["role"] == "robot")
