@@ -101,6 +101,28 @@ def fault_plan(args: argparse.Namespace) -> FaultPlan:
 # -- end faults ------------------------------------------------------------------------------
 
 
+def _seeds(text: str) -> tuple[int, ...]:
+    try:
+        seeds = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds must look like 1,2,3, got {text!r}") from None
+    if not seeds or any(x < 0 for x in seeds):
+        raise argparse.ArgumentTypeError(f"--seeds must be >= 0, got {text!r}")
+    return seeds
+
+
+def cmd_faults(args: argparse.Namespace) -> int:
+    """The prepared fault suite (launcher/faultexp.py): table + plots in --out."""
+    from launcher.faultexp import run_fault_suite
+
+    out = args.out or Path("runs") / "faults"
+    rows = run_fault_suite(out, args.jobs, args.engine, args.seeds, args.only,
+                           progress=None if args.quiet else
+                           lambda m: print(f"faults: {m}", file=sys.stderr))
+    print(f"{len(rows)} runs; table in {out}/faults.md, plots in {out}/faults_*.png")
+    return 0
+
+
 def robot_config(args: argparse.Namespace) -> RobotConfig:
     return make_config(args.route, args.behaviour, args.tuning)
 
@@ -282,6 +304,17 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--tuning", choices=TUNINGS, default="bso")
     _add_bus_options(ro)
     ro.set_defaults(func=cmd_robots)
+    from launcher.faultexp import SCENARIOS
+
+    fx = sub.add_parser("faults", help="the prepared fault suite: table and plots")
+    fx.add_argument("--out", type=Path, default=None, help="output folder (default runs/faults)")
+    fx.add_argument("--jobs", type=_positive_int("--jobs", 1, 64), default=1)
+    fx.add_argument("--engine", choices=("inprocess", "distributed"), default="inprocess")
+    fx.add_argument("--seeds", type=_seeds, default=(1,), help="e.g. 1,2,3 (default 1)")
+    fx.add_argument("--only", choices=sorted(SCENARIOS), action="append", default=None,
+                    help="run only this scenario (repeatable)")
+    fx.add_argument("--quiet", action="store_true")
+    fx.set_defaults(func=cmd_faults)
     rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
     rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
     rt.set_defaults(func=cmd_router)
