@@ -413,3 +413,16 @@ def test_bad_actor_forged_inbox_silences_a_robot(tmp_path: Path) -> None:
     last = max(int(r["step"]) for r in rows if r["id"] == "2")
     assert 40 <= last < 60  # robot 2 said nothing after the forged inbox
     assert max(int(r["step"]) for r in rows if r["id"] == "1") == 199
+
+
+def test_fault_suite_writes_a_table_and_plots(tmp_path: Path) -> None:
+    from launcher.faultexp import run_fault_suite
+
+    rows = run_fault_suite(tmp_path, names=["crash-restart"])
+    assert [(r["event"], r["step"]) for r in rows] == [("crash", 300), ("restart", 500)]
+    assert rows[1]["recovery_s"] is not None  # the restarted robot rejoins
+    text = (tmp_path / "faults.md").read_text()
+    assert "| crash-restart | 1 | restart | 500 |" in text
+    assert len(_rows(tmp_path / "faults.csv")) == 2
+    for png in ("faults_crash-restart.png", "faults_overview.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
