@@ -426,3 +426,13 @@ def test_fault_suite_writes_a_table_and_plots(tmp_path: Path) -> None:
     assert len(_rows(tmp_path / "faults.csv")) == 2
     for png in ("faults_crash-restart.png", "faults_overview.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_suite_plans_survive_the_scenario_format(tmp_path: Path) -> None:
+    """`--engine distributed` hands each plan to `launcher spawn` as a scenario file."""
+    from launcher.faultexp import SUITE, to_toml
+
+    for sc in SUITE:
+        f = tmp_path / f"{sc.name}.toml"
+        f.write_text(to_toml(sc.plan))
+        assert load_scenario(f) == sc.plan, sc.name
