@@ -113,9 +113,9 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
-COLUMNS = ["scenario", "seed", "event", "step", "mean_error_m", "convergence_step", "detection_s", "election_s",
-           "recovery_s", "error_before_m", "error_after_m", "leaders_end",
-           "min_sep_after_formed_m"]
+COLUMNS = ["scenario", "seed", "event", "step", "mean_error_m", "convergence_step",
+           "detection_s", "election_s", "recovery_s", "error_before_m", "error_after_m",
+           "leaders_end", "min_sep_after_formed_m"]
 
 
 def rows_of(name: str, seed: int, s: dict[str, Any]) -> list[dict[str, Any]]:

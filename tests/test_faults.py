@@ -390,7 +390,9 @@ def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
     on_out = sum(v for k, v in reports["malformed"]["sent"].items() if k.endswith("/out"))
     assert on_out == 10 and m["invalid"] == on_out
     assert len(reports["spoof"]["ticks"]) == 30
-    assert m["duplicate"] + m["late"] == 30  # each spoofed tick: one outbox too many
+    # each spoofed tick: one outbox too many (a duplicate, or late if the world had already
+    # integrated the tick); robots leaving on the forged "done" may add a late one or two
+    assert m["duplicate"] >= 1 and 30 <= m["duplicate"] + m["late"] <= 35
     assert set(m["duplicate_by_robot"]) <= {"2"}
     # it wins the race in practice (it answers in microseconds): robot 2 "leads" for ticks
     assert any(2 in ids for _, ids in s["leaders_over_time"])
