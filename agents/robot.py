@@ -39,6 +39,7 @@ REAPPROACH_NEAR_M = 0.4  # once there, it stays "there" within this (while turni
 REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the slot heading
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
+BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed")
@@ -147,12 +148,13 @@ class Robot:
         self.lid = -1  # id of the leader whose heading I relay (-1 none)
         self.view = LeaderView(robot_id, leader)  # claims heard, elections (agents.election)
         self.events: list[str] = []  # what happened to my role this tick (telemetry)
+        self.bc_heard: dict[int, tuple[int, dict[str, Any]]] = {}  # id -> (tick, last bc)
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
         """Decide this tick's command and broadcast from this tick's inbox."""
         heading = float(inbox["heading"])
-        seen = self._seen(inbox)
+        seen = self._seen_held(inbox)
         tick = int(inbox["tick"])
         self.events = []
         if self.cfg.behaviour == "formation":
@@ -183,6 +185,24 @@ class Robot:
         self.last_heading = heading
         self.seq += 1
         return self._outbox(inbox["tick"], v, w, heading)
+
+    def _seen_held(self, inbox: dict[str, Any]) -> list[Seen]:
+        """Neighbours, with the last broadcast heard from each kept for BC_HOLD_TICKS when
+        this tick's is missing (a lost or late message, docs/faults.md): a body sensed
+        without news is not at once a stranger (its target, wing, formed flag)."""
+        tick = int(inbox["tick"])
+        seen = self._seen(inbox)
+        cache = self.bc_heard
+        out = []
+        for s in seen:
+            if s.bc is not None:
+                cache[s.id] = (tick, s.bc)
+            else:
+                held = cache.get(s.id)
+                if held is not None and tick - held[0] <= BC_HOLD_TICKS:
+                    s = s._replace(bc=held[1])
+            out.append(s)
+        return out
 
     @staticmethod
     def _seen(inbox: dict[str, Any]) -> list[Seen]:
