@@ -39,7 +39,6 @@ REAPPROACH_NEAR_M = 0.4  # once there, it stays "there" within this (while turni
 REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the slot heading
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
-DROP_UNFORMED_TICKS = 50  # a target out of formation this long (5 s) is let go
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
@@ -146,7 +145,6 @@ class Robot:
         self.formed = False
         self.formed_tick = -(10**9)  # last tick I was in formation
         self.still_ticks = 0
-        self.unformed_ticks = 0  # ticks my target has been out of formation
         self.lid = -1  # id of the leader whose heading I relay (-1 none)
         self.view = LeaderView(robot_id, leader)  # claims heard, elections (agents.election)
         self.events: list[str] = []  # what happened to my role this tick (telemetry)
@@ -295,7 +293,6 @@ class Robot:
             if lh is None:
                 self.target, self.target_dist = None, math.inf
                 return self._untracked(None, heading, seen)
-        self._drop_unformed_target(seen)
         tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
@@ -315,17 +312,6 @@ class Robot:
         # in formation only through a target that is: "formed" means connected to the leader
         self.formed = self.formed and bool(tgt.bc["formed"])  # type: ignore[index]
         return cmd
-
-    def _drop_unformed_target(self, seen: list[Seen]) -> None:
-        """A target out of formation for DROP_UNFORMED_TICKS in a row is let go: a chain
-        of robots following robots that are not in the V cannot reach it, and it blocks
-        the slots it sits on; I wait in my wing's lane and join again."""
-        cur = next((s for s in seen if s.id == self.target), None)
-        out = (cur is not None and cur.bc is not None and cur.role != "leader"
-               and not cur.bc["formed"])
-        self.unformed_ticks = self.unformed_ticks + 1 if out else 0
-        if self.unformed_ticks > DROP_UNFORMED_TICKS:
-            self.target, self.unformed_ticks = None, 0
 
     def _track(self, e: tuple[float, float, float] | None, slot_heading: float | None,
                heading: float, new_target: bool) -> tuple[float, float]:
@@ -366,7 +352,6 @@ class Robot:
 
     def _reapproach(self, e: tuple[float, float, float]) -> tuple[float, float]:
         """Go-to-point to REAPPROACH_BACK_M behind the slot; then the PID takes over again."""
-        self.formed = False  # out of place: my followers' slots swing with my heading
         px = e[0] - REAPPROACH_BACK_M * math.cos(e[2])
         py = e[1] - REAPPROACH_BACK_M * math.sin(e[2])
         dist = math.hypot(px, py)
