@@ -1,6 +1,7 @@
 """`launcher`: the command line of bso-swarm.
 
     launcher simulate --n N --steps S --seed K --out DIR [--route straight|uturn]
+    launcher view DIR
 
 Every subcommand has the shape main(argv) -> exit code; a bad option or value prints one
 line `launcher: error: ...` and exits 2.
@@ -16,6 +17,7 @@ from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
 from agents.route import ROUTE_NAMES
 from launcher.engine import RunConfig, run_inprocess
 from launcher.progress import Progress
+from world.recording import INBOXES_DEFAULT
 
 MAX_ROBOTS = 1000
 
@@ -41,6 +43,10 @@ def _positive_int(name: str, lo: int = 1, hi: int | None = None):  # type: ignor
     return parse
 
 
+def _inbox_ids(text: str) -> tuple[int, ...] | None:
+    return None if text == "all" else tuple(_ids(text))
+
+
 def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: int) -> None:
     p.add_argument("--n", type=_positive_int("--n", 1, MAX_ROBOTS), default=default_n,
                    help=f"number of robots, leader included (default {default_n})")
@@ -56,8 +62,13 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
                    help="bso: online BSO-OS gains (the paper); fixed: the best fixed set")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--record", action="store_true",
-                   help="also write a Rerun recording DIR/run.rrd (simulate only, for now)")
+    p.add_argument("--no-record", action="store_true",
+                   help="skip the Rerun recording DIR/run.rrd (written by default; "
+                   "docs/recording.md)")
+    p.add_argument("--record-inboxes", type=_inbox_ids, default=INBOXES_DEFAULT,
+                   metavar="IDS|all", help="robots whose inbox lines the recording draws "
+                   f"(default {','.join(map(str, INBOXES_DEFAULT))}: the leader and robot 1; "
+                   "all: every robot, a much larger file)")
 
 
 def robot_config(args: argparse.Namespace) -> RobotConfig:
@@ -74,7 +85,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = _out_dir(args, "simulate")
     bar = Progress(args.steps, "simulate", enabled=False if args.quiet else None)
     summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"),
-                            record=args.record)
+                            record=not args.no_record, command_line=_command_line(),
+                            record_inboxes=args.record_inboxes)
     bar.close()
     conv = summary["convergence_step"]
     err = summary["mean_error_m"]
@@ -83,8 +95,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"min separation {'-' if sep is None else f'{sep:.3f}'} m, "
           f"valid V {summary['valid_v']}, "
           f"{summary['timing']['steps_per_s']:.0f} steps/s")
-    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
+    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{'' if args.no_record else ', run.rrd'})")
     return 0
+
+
+def _command_line() -> str:
+    from world.recording import command_line
+
+    return command_line()
 
 
 def _positive_float(name: str):  # type: ignore[no-untyped-def]
@@ -106,7 +125,9 @@ def cmd_spawn(args: argparse.Namespace) -> int:
     return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
                              route=args.route, behaviour=args.behaviour, tuning=args.tuning,
                              rate_hz=args.rate, quiet=args.quiet, noop=args.noop,
-                             zygote=not args.no_zygote))
+                             zygote=not args.no_zygote, record=not args.no_record,
+                             record_inboxes=args.record_inboxes,
+                             command_line=_command_line()))
 
 
 def _ids(text: str) -> list[int]:
@@ -198,6 +219,28 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a run's recording in the Rerun viewer, or print the command without a display."""
+    import os
+    import shutil
+    import subprocess
+
+    path = args.dir / "run.rrd" if args.dir.is_dir() else args.dir
+    if not path.is_file():
+        sys.stderr.write(f"launcher: error: no recording at {path}\n")
+        return 2
+    rerun = shutil.which("rerun")
+    cmd = [rerun or "rerun", str(path)]
+    if rerun is None or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        why = "rerun is not on PATH" if rerun is None else "no display ($DISPLAY)"
+        print(f"{why}; open it with:\n  rerun {path}\nor in a browser (web viewer):\n"
+              f"  rerun --web-viewer {path}")
+        return 0
+    subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=True)
+    print(f"launcher: opened {path} in the Rerun viewer")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="launcher", description="bso-swarm: BSO-tuned V formation "
                            "of unicycle robots, in one process or one process per robot")
@@ -233,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
     rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
     rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
     rt.set_defaults(func=cmd_router)
+    vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")
+    vw.add_argument("dir", type=Path, help="a run's output folder, or an .rrd file")
+    vw.set_defaults(func=cmd_view)
     return parser
 
 

@@ -16,11 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from agents.robot import Robot, RobotConfig
-from wire.messages import decode_inbox, decode_outbox, encode, outbox_message
+from wire.messages import decode_inbox, decode_outbox, encode, outbox_message, outbox_rows
+from world.recording import INBOXES_DEFAULT, end_line, tick_frame
 from world.runlog import RunLog, write_summary
 from world.world import World, WorldConfig
 
 LEADER_ID = 0
+RATE_WINDOW = 20  # ticks over which the recorded ticks/s is measured
 
 
 @dataclass(frozen=True)
@@ -46,33 +48,39 @@ StepHook = Callable[[int, float], None]
 
 
 def run_inprocess(cfg: RunConfig, out_dir: Path | None,
-                  on_step: StepHook | None = None, record: bool = False) -> dict[str, Any]:
+                  on_step: StepHook | None = None, record: bool = False,
+                  command_line: str | None = None,
+                  record_inboxes: tuple[int, ...] | None = INBOXES_DEFAULT) -> dict[str, Any]:
     """Run cfg.steps ticks; write CSVs + summary.json to out_dir (if given) and, with
-    `record`, a Rerun recording out_dir/run.rrd; return the summary."""
+    `record`, a Rerun recording out_dir/run.rrd (docs/recording.md) with the inbox lines of
+    `record_inboxes` (None: every robot); return the summary.
+    On Ctrl-C the recording is closed (footer written) before the interrupt goes on."""
     world = World(cfg.world_config(), cfg.seed)
-    rec = None
-    if record and out_dir is not None:
-        from world.recording import Recorder
-
-        out_dir.mkdir(parents=True, exist_ok=True)
-        rec = Recorder(out_dir / "run.rrd", f"simulate-n{cfg.n_robots}-s{cfg.seed}",
-                       {"mode": "inprocess", **cfg.describe()})
-        rec.event(0, f"start: {cfg.n_robots} robots in one process, seed {cfg.seed}")
+    rec = _recorder(cfg, out_dir, command_line, record_inboxes) \
+        if record and out_dir is not None else None
     robots = {i: Robot(i, cfg.robot, cfg.seed, leader=(i == LEADER_ID)) for i in world.ids}
     log = RunLog(out_dir, cfg.n_robots, LEADER_ID, cfg.robot.l_d_m)
+    rate = TickRate()
     t0 = time.perf_counter()
-    for k in range(cfg.steps):
-        outs = {}
-        for i, data in world.inbox_bytes().items():
-            inbox = decode_inbox(data, expect_to=i, check_content=False)
-            out = robots[i].step(inbox)
-            outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
-        err = log.record(k, world.poses, outs)
+    k = 0
+    try:
+        for k in range(cfg.steps):
+            outs = {}
+            for i, data in world.inbox_bytes().items():
+                inbox = decode_inbox(data, expect_to=i, check_content=False)
+                out = robots[i].step(inbox)
+                outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
+            err = log.record(k, world.poses, outs)
+            if rec is not None:
+                rec.add(tick_frame(k, world.poses, outbox_rows(outs), world.inbox_ids,
+                                   cfg.robot.l_d_m, (len(outs), 0, 0), rate.tick()))
+            world.apply(outs)
+            if on_step is not None:
+                on_step(k + 1, err)
+    except KeyboardInterrupt:
         if rec is not None:
-            rec.tick(k, world.poses, outs, err, log.last_sep)
-        world.apply(outs)
-        if on_step is not None:
-            on_step(k + 1, err)
+            rec.close(f"interrupted at step {k} (Ctrl-C)")
+        raise
     wall = time.perf_counter() - t0
     log.close_series(world.poses)
     timing = {"steps_per_s": cfg.steps / wall if wall > 0 else 0.0, "wall_s": wall}
@@ -80,6 +88,36 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
     if out_dir is not None:
         write_summary(out_dir, summary)
     if rec is not None:
-        rec.close(cfg.steps, f"end: mean error {summary['mean_error_m']} m, convergence step "
-                  f"{summary['convergence_step']}, valid V {summary['valid_v']}")
+        rec.close(end_line(summary), summary)
     return summary
+
+
+class TickRate:
+    """Ticks per second over the last RATE_WINDOW ticks (wall clock: I/O, not logic)."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+
+    def tick(self) -> float:
+        self.times.append(time.perf_counter())
+        self.times = self.times[-RATE_WINDOW:]
+        dt = self.times[-1] - self.times[0]
+        return (len(self.times) - 1) / dt if dt > 0 else float("nan")
+
+
+
+def _recorder(cfg: RunConfig, out_dir: Path, command_line: str | None,
+              inboxes: tuple[int, ...] | None) -> Any:
+    from world.recording import Recorder, package_versions
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    wc = cfg.world_config()
+    conf = {"mode": "inprocess", **cfg.describe(), "l_d_m": cfg.robot.l_d_m,
+            "sensor_range_m": wc.sensor.range_m, "command_line": command_line or "(library)",
+            "recorded_inboxes": "all" if inboxes is None else list(inboxes),
+            "versions": package_versions()}
+    rec = Recorder(out_dir / "run.rrd", f"simulate-n{cfg.n_robots}-s{cfg.seed}", conf,
+                   cfg.n_robots, cfg.robot.dt_s, cfg.robot.route, wc.sensor.range_m, inboxes)
+    rec.event(f"start: {cfg.n_robots} robots in one process (simulate), seed {cfg.seed}, "
+              f"{cfg.steps} steps", step=0)
+    return rec

@@ -24,8 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from launcher.progress import Progress
+from world.recording import INBOXES_DEFAULT
 
 STOP_GRACE_S = 5.0
+RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
 
 
 class ForkedProc:
@@ -131,7 +133,7 @@ ALLOWED = {
 
 @dataclass
 class Child:
-    role: str  # "world" or "robot"
+    role: str  # "world", "robot" or "recorder"
     rid: int | None
     proc: Any  # subprocess.Popen, or ForkedProc for robots forked by the zygote
     stopped_by_us: bool = False
@@ -167,6 +169,9 @@ class SpawnConfig:
     zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
     noop: bool = False  # robots that do no work (the benchmark's messaging ceiling)
     extra_env: dict[str, str] = field(default_factory=dict)
+    record: bool = True  # the recorder process writes out/run.rrd (docs/recording.md)
+    record_inboxes: tuple[int, ...] | None = INBOXES_DEFAULT  # inbox lines (None: every robot)
+    command_line: str = ""
 
 
 class Supervisor:
@@ -178,6 +183,7 @@ class Supervisor:
         self.status: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
         self.unexpected: list[str] = []
         self.startup_s: float | None = None  # launch -> every robot process up
+        self.recorder: Child | None = None
 
     def to(self, phase: Phase) -> None:
         if phase not in ALLOWED[self.phase]:
@@ -189,10 +195,13 @@ class Supervisor:
         return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
                 "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning]
 
-    def _start(self, role: str, rid: int | None, argv: list[str]) -> None:
+    def _start(self, role: str, rid: int | None, argv: list[str], stdin: int | None = None
+               ) -> Child:
         env = {**os.environ, **self.cfg.extra_env, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env, stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env,
+                                stdin=subprocess.DEVNULL if stdin is None else stdin)
         self.children.append(Child(role, rid, proc))
+        return self.children[-1]
 
     def start_all(self, endpoint: str) -> None:
         c = self.cfg
@@ -200,7 +209,11 @@ class Supervisor:
                  str(c.steps), "--out", str(c.out), "--parent-pid", str(os.getpid())]
         if c.rate_hz is not None:
             world += ["--rate", str(c.rate_hz)]
+        if c.record:
+            world += ["--wait-recorder"]
         self._start("world", None, world)
+        if c.record:
+            self._start_recorder(endpoint)
         robot_args = {i: ["--id", str(i), *self._common_args(endpoint),
                           *(["--noop"] if c.noop else [])] for i in range(c.n)}
         if not c.zygote:
@@ -212,6 +225,7 @@ class Supervisor:
             self.zygote.spawn(i, argv)
         for i, fp in sorted(self.zygote.collect(c.n).items()):
             self.children.append(Child("robot", i, fp))
+        self.record_event(self._started_line())
 
     def world(self) -> Child:
         return self.children[0]
@@ -219,20 +233,98 @@ class Supervisor:
     def check_children(self) -> None:
         for ch in self.children:
             rc = ch.proc.poll()
-            if rc is not None and rc != 0 and not ch.stopped_by_us and ch.role == "robot":
-                msg = f"robot {ch.rid} (pid {ch.proc.pid}) ended with {rc}"
+            if rc is not None and rc != 0 and not ch.stopped_by_us and ch.role != "world":
+                who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
+                msg = f"{who} (pid {ch.proc.pid}) ended with {rc}"
                 if msg not in self.unexpected:
                     self.unexpected.append(msg)
                     print(f"launcher: {msg}", file=sys.stderr)
+                    self.record_event(f"launcher: {msg}", "WARN")
+
+    # --- recording (docs/recording.md): the recorder process and its event channel ---
+
+    def _start_recorder(self, endpoint: str) -> None:
+        c = self.cfg
+        conf = {"mode": "distributed", "n_robots": c.n, "steps": c.steps, "seed": c.seed,
+                "route": c.route, "behaviour": c.behaviour, "tuning": c.tuning,
+                "clock": "lockstep" if c.rate_hz is None else f"realtime {c.rate_hz} Hz",
+                "zygote": c.zygote, "noop": c.noop, "run_id": self.run_id,
+                "command_line": c.command_line or "(library)",
+                "recorded_inboxes": "all" if c.record_inboxes is None
+                else list(c.record_inboxes)}
+        inboxes = "all" if c.record_inboxes is None else ",".join(map(str, c.record_inboxes))
+        self.recorder = self._start("recorder", None, [
+            "world.recorder", *self._common_args(endpoint), "--n", str(c.n), "--out",
+            str(c.out / "run.rrd"), "--config-json", json.dumps(conf), "--inboxes", inboxes,
+            "--control-stdin", "--parent-pid", str(os.getpid())], stdin=subprocess.PIPE)
+
+    def record_event(self, text: str, level: str = "INFO") -> None:
+        """One line in the recording's event log (faults and elections can use it too)."""
+        self._to_recorder({"event": text, "level": level})
+
+    def _to_recorder(self, msg: dict[str, Any]) -> None:
+        rec = self.recorder
+        if rec is None or rec.proc.poll() is not None or rec.proc.stdin.closed:
+            return
+        try:
+            rec.proc.stdin.write((json.dumps(msg, default=str) + "\n").encode())
+            rec.proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass
+
+    def _started_line(self) -> str:
+        parts = [f"{ch.role}{'' if ch.rid is None else ' ' + str(ch.rid)} pid {ch.proc.pid}"
+                 for ch in self.children if ch.role != "robot"]
+        pids = [ch.proc.pid for ch in self.children if ch.role == "robot"]
+        zyg = getattr(self, "zygote", None)
+        if zyg is not None:
+            parts.append(f"zygote pid {zyg.proc.pid}")
+        return (f"launcher: started {', '.join(parts)}, {len(pids)} robot processes (pids "
+                f"{min(pids, default=0)}-{max(pids, default=0)})")
+
+    def end_recording(self, summary: dict[str, Any]) -> None:
+        """Hand the recorder the summary, let it write its last frames and footer."""
+        rec = self.recorder
+        if rec is None:
+            return
+        exits = [ch.describe() for ch in self.children if ch.role != "recorder"]
+        odd = [d for d in exits if d.get("exit_code") != 0]
+        self.record_event(f"launcher: {len(exits) - len(odd)} of {len(exits)} processes "
+                          "exited 0" + "".join(f"; {d['role']} {d.get('id', '')} pid "
+                                               f"{d['pid']}: {d.get('signal', d.get('exit_code'))}"
+                                               for d in odd),
+                          "INFO" if not odd else "WARN")
+        self._to_recorder({"end": summary})
+        try:
+            rec.proc.stdin.close()
+        except OSError:
+            pass
+        rec.stopped_by_us = True
+        try:
+            rec.proc.wait(timeout=RECORDER_END_S)
+        except subprocess.TimeoutExpired:
+            rec.proc.send_signal(signal.SIGTERM)
+            try:
+                rec.proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                rec.proc.kill()
+                rec.proc.wait()
+
+    # --- end of recording ---
 
     def stop_all(self) -> None:
-        """Polite first (SIGTERM), then SIGKILL after the grace period: only our children."""
+        """Polite first (SIGTERM), then SIGKILL after the grace period: only our children.
+        The recorder is not stopped here: it ends with `end_recording`, after the others."""
         for ch in self.children:
+            if ch.role == "recorder":
+                continue
             if ch.proc.poll() is None:
                 ch.stopped_by_us = True
                 ch.proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
         for ch in self.children:
+            if ch.role == "recorder":
+                continue
             try:
                 ch.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -322,6 +414,9 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     summary["unexpected_exits"] = sup.unexpected
     summary["launcher_wall_s"] = wall_s
     summary["startup_s"] = sup.startup_s
+    if sup.recorder is not None:
+        sup.end_recording(summary)
+        summary["processes"] = [ch.describe() for ch in sup.children]
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         return 130
@@ -330,7 +425,7 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
               file=sys.stderr)
         return 1
     if sup.unexpected:
-        print(f"launcher: {len(sup.unexpected)} robot process(es) died during the run; "
+        print(f"launcher: {len(sup.unexpected)} process(es) died during the run; "
               f"summary in {path}", file=sys.stderr)
         return 1
     err = summary.get("mean_error_m")
@@ -339,5 +434,6 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
           f"{summary.get('convergence_step')}, min separation "
           f"{'-' if sep is None else f'{sep:.3f}'} m, valid V "
           f"{summary.get('valid_v')}, {summary['timing']['steps_per_s']:.0f} ticks/s")
-    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
+    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{', run.rrd' if cfg.record else ''})")
     return 0

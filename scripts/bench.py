@@ -57,7 +57,8 @@ def robot_pids(launcher_pid: int) -> list[int]:
 def spawn(n: int, steps: int, extra: list[str], sample_pss: bool = False) -> dict:  # type: ignore[type-arg]
     with tempfile.TemporaryDirectory() as tmp:
         p = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
-                              "--steps", str(steps), "--out", tmp, "--quiet", *extra],
+                              "--steps", str(steps), "--out", tmp, "--quiet", "--no-record",
+                              *extra],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         pss: list[int] = []
         if sample_pss:

@@ -10,21 +10,21 @@ import threading
 import time
 from pathlib import Path
 
-import msgpack
 import numpy as np
 import pytest
 from bus import alive, descendants, router, start, stop, wait_until
 
 from launcher.engine import RunConfig, run_inprocess
 from wire import keys
-from wire.messages import decode_inbox, encode, outbox_message
+from wire.messages import decode_inbox, decode_truth, encode, outbox_message
 
 pytestmark = pytest.mark.timeout(240)
 
 
 def spawn(tmp: Path, *args: str, timeout: float = 180) -> tuple[int, dict]:  # type: ignore[type-arg]
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out", str(tmp),
-                        "--quiet", *args], capture_output=True, text=True, timeout=timeout)
+                        "--quiet", "--no-record", *args], capture_output=True, text=True,
+                       timeout=timeout)
     return p.returncode, json.loads((tmp / "summary.json").read_text())
 
 
@@ -76,9 +76,9 @@ def test_observer_sees_no_inbox_beyond_range(tmp_path: Path) -> None:
                 inboxes.setdefault(msg["tick"], []).append(msg)
 
         def on_truth(sample) -> None:  # type: ignore[no-untyped-def]
-            t = msgpack.unpackb(sample.payload.to_bytes())
+            t = decode_truth(sample.payload.to_bytes(), n)
             with lock:
-                truth[t["tick"]] = np.asarray(t["poses"])
+                truth[t["tick"]] = t["poses"]
 
         subs = [s.declare_subscriber(keys.all_robot_in(run), on_in),
                 s.declare_subscriber(keys.world_tick(run), on_truth)]
@@ -170,7 +170,7 @@ def test_spawn_bad_input_one_line() -> None:
 
 
 def test_sigkill_of_launcher_takes_children(tmp_path: Path) -> None:
-    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "100000", "--out",
+    p = start("launcher.cli", "spawn", "--no-record", "--n", "5", "--steps", "100000", "--out",
               str(tmp_path), "--quiet")
     try:
         wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
@@ -186,7 +186,7 @@ def test_sigkill_of_launcher_takes_children(tmp_path: Path) -> None:
 def test_ctrl_c_stops_everything_cleanly(tmp_path: Path) -> None:
     import signal
 
-    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "100000", "--out",
+    p = start("launcher.cli", "spawn", "--no-record", "--n", "5", "--steps", "100000", "--out",
               str(tmp_path), "--quiet")
     try:
         wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
@@ -203,8 +203,8 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path: Path) -> None:
 
 
 def test_two_runs_at_once_do_not_meet(tmp_path: Path) -> None:
-    ps = [start("launcher.cli", "spawn", "--n", "3", "--steps", "300", "--seed", str(i),
-                "--out", str(tmp_path / str(i)), "--quiet") for i in (1, 2)]
+    ps = [start("launcher.cli", "spawn", "--no-record", "--n", "3", "--steps", "300", "--seed",
+                str(i), "--out", str(tmp_path / str(i)), "--quiet") for i in (1, 2)]
     try:
         assert [p.wait(timeout=120) for p in ps] == [0, 0]
     finally:
@@ -229,8 +229,8 @@ def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> 
     import os
     import signal
 
-    p = start("launcher.cli", "spawn", "--n", "5", "--steps", "600", "--out", str(tmp_path),
-              "--quiet")
+    p = start("launcher.cli", "spawn", "--no-record", "--n", "5", "--steps", "600", "--out",
+              str(tmp_path), "--quiet")
     try:
         wait_until(lambda: len(descendants(p.pid)) == 7, 30, "world, zygote and 5 robots")
         zygote = next(k for k in descendants(p.pid)

@@ -12,7 +12,8 @@ from launcher.engine import RunConfig, run_inprocess
 
 
 def simulate(tmp: Path, *args: str) -> dict:  # type: ignore[type-arg]
-    cmd = [sys.executable, "-m", "launcher.cli", "simulate", "--out", str(tmp), "--quiet", *args]
+    cmd = [sys.executable, "-m", "launcher.cli", "simulate", "--out", str(tmp), "--quiet",
+           "--no-record", *args]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return json.loads((tmp / "summary.json").read_text())
 

@@ -6,6 +6,7 @@
     bso/R/world/status       world -> launcher: progress and the final summary
     bso/R/alive/robot/<id>   liveliness token of robot process <id>
     bso/R/alive/world        liveliness token of the world process
+    bso/R/alive/recorder     liveliness token of the recorder process (world.recorder)
 """
 
 from __future__ import annotations
@@ -56,6 +57,14 @@ def all_alive_robots(run: str) -> str:
 
 def alive_world(run: str) -> str:
     return f"{PREFIX}/{run}/alive/world"
+
+
+def alive_recorder(run: str) -> str:
+    return f"{PREFIX}/{run}/alive/recorder"
+
+
+def all_alive(run: str) -> str:
+    return f"{PREFIX}/{run}/alive/**"
 
 
 def robot_id_of(key: str, run: str | None = None) -> int | None:

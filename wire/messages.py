@@ -23,6 +23,7 @@ from __future__ import annotations
 from typing import Any
 
 import msgpack
+import numpy as np
 
 SCHEMA_VERSION = 1
 MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all in range
@@ -41,13 +42,14 @@ def encode(msg: Any) -> bytes:
     return msgpack.packb(msg, use_bin_type=True)
 
 
-def _unpack(data: bytes) -> dict[str, Any]:
+def _unpack(data: bytes, max_bytes: int = MAX_MESSAGE_BYTES, max_bin_len: int = 0
+            ) -> dict[str, Any]:
     if not isinstance(data, bytes | bytearray | memoryview):
         raise WireError("payload is not bytes")
-    if len(data) > MAX_MESSAGE_BYTES:
-        raise WireError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    if len(data) > max_bytes:
+        raise WireError(f"message of {len(data)} bytes exceeds {max_bytes}")
     try:
-        msg = msgpack.unpackb(data, raw=False, strict_map_key=True, max_bin_len=0,
+        msg = msgpack.unpackb(data, raw=False, strict_map_key=True, max_bin_len=max_bin_len,
                               max_ext_len=0)
     except (ValueError, TypeError, msgpack.UnpackException, RecursionError) as exc:
         raise WireError(f"not msgpack: {exc.__class__.__name__}") from None
@@ -238,4 +240,85 @@ def decode_inbox(data: bytes, expect_to: int | None = None,
         "heading": _float(msg["heading"], "heading", -ANGLE_ABS, ANGLE_ABS),
         "det": det,
         "bc": bcs,
+    }
+
+
+TRUTH_FIELDS = {"schema", "kind", "tick", "t", "poses", "alive", "outs", "det", "det_n",
+                "msgs", "wall_s"}
+TRUTH_COUNTERS = ("sent", "delivered", "late", "invalid", "missed")  # world.node.Counters
+OUT_ROW_FIELDS = ("id", "leader", "side", "target", "v", "w", "kxp", "kxi", "kxd", "kyp",
+                  "kyi", "kyd", "ktp", "kti", "ktd", "fbest", "fmean")
+MAX_TRUTH_BYTES = 1 << 20  # the zenoh link limit (a tick of N = 1000 is ~0.2 MB)
+
+
+def outbox_rows(outs: dict[int, dict[str, Any]]) -> Any:
+    """The outboxes integrated at a tick as a float array (len(outs), OUT_ROW_FIELDS), sorted
+    by id; NaN for absent gains and fitness. What the recording needs of an outbox, in a form
+    that crosses the bus as one binary blob (decoding dicts cost ~10 us per robot)."""
+    nan = float("nan")
+    rows = []
+    for i in sorted(outs):
+        o = outs[i]
+        bc, tel = o["bc"], o["tel"]
+        g = tel["gains"] or (nan,) * 9
+        rows.append((i, 1.0 if bc["role"] == "leader" else 0.0, bc["side"], bc["target"],
+                     *o["cmd"], *g, nan if tel["fbest"] is None else tel["fbest"],
+                     nan if tel["fmean"] is None else tel["fmean"]))
+    return np.array(rows, dtype="<f8").reshape(-1, len(OUT_ROW_FIELDS))
+
+
+def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
+                  det: list[list[int]], msgs: list[int], wall_s: float) -> bytes:
+    """world/tick: the ground truth of tick k for observers and the recorder: poses before
+    the tick's move (float64 N x 3), the outboxes integrated at it (`outbox_rows`), the ids
+    each inbox of the tick detected (int32, concatenated, with per-robot counts `det_n`),
+    the world's cumulative message counters TRUTH_COUNTERS and seconds since tick 0."""
+    return encode({"schema": SCHEMA_VERSION, "kind": "tick", "tick": tick, "t": t,
+                   "poses": np.ascontiguousarray(poses, dtype="<f8").tobytes(),
+                   "alive": sorted(alive), "outs": rows.astype("<f8").tobytes(),
+                   "det": np.array([j for d in det for j in d], dtype="<i4").tobytes(),
+                   "det_n": np.array([len(d) for d in det], dtype="<i4").tobytes(),
+                   "msgs": msgs, "wall_s": wall_s})
+
+
+def decode_truth(data: bytes, n: int) -> dict[str, Any]:
+    """Decode and check a world/tick message of a run of n robots: shapes, ids in range,
+    finite poses; `det` comes back as one id list per robot."""
+    msg = _unpack(data, MAX_TRUTH_BYTES, max_bin_len=MAX_TRUTH_BYTES)
+    if msg.get("kind") != "tick" or set(msg) != TRUTH_FIELDS:
+        raise WireError("not a world tick")
+    blobs = [msg[k] for k in ("poses", "outs", "det", "det_n")]
+    if not all(type(b) is bytes for b in blobs) or len(blobs[0]) != n * 24 \
+            or len(blobs[1]) % (8 * len(OUT_ROW_FIELDS)) or len(blobs[3]) != n * 4 \
+            or len(blobs[2]) % 4:
+        raise WireError(f"a world tick of {n} robots has arrays of the wrong sizes")
+    poses = np.frombuffer(blobs[0], dtype="<f8").reshape(n, 3)
+    rows = np.frombuffer(blobs[1], dtype="<f8").reshape(-1, len(OUT_ROW_FIELDS))
+    ids, counts = np.frombuffer(blobs[2], "<i4"), np.frombuffer(blobs[3], "<i4")
+    if not np.isfinite(poses).all() or np.abs(poses).max(initial=0.0) > LIMIT_ABS:
+        raise WireError("poses must be finite")
+    rid = rows[:, 0]
+    ri = rid.astype(np.int64) if np.isfinite(rid).all() else np.full(len(rid), -1)
+    if len(rows) > n or (len(ri) and (ri.min() < 0 or ri.max() >= n or (ri != rid).any()
+                                      or np.bincount(ri).max() > 1)):
+        raise WireError("outbox rows need distinct ids below n")
+    if not np.isfinite(rows[:, 1:6]).all() or np.abs(rows[:, 1:6]).max(initial=0.0) > MAX_ID:
+        raise WireError("outbox rows: role, side, target and command must be finite")
+    if (counts < 0).any() or counts.sum() != len(ids) or (len(ids) and (ids.min() < 0
+                                                                     or ids.max() >= n)):
+        raise WireError("det must list robot ids below n")
+    msgs, alive = msg["msgs"], msg["alive"]
+    if type(msgs) is not list or len(msgs) != len(TRUTH_COUNTERS) or type(alive) is not list \
+            or not all(type(i) is int and 0 <= i < n for i in alive):
+        raise WireError("msgs must be the world's counters and alive a list of ids")
+    flat, ends = ids.tolist(), np.cumsum(counts).tolist()
+    return {
+        "tick": _int(msg["tick"], "tick", 0, 2**62),
+        "t": _float(msg["t"], "t", 0.0),
+        "poses": poses,
+        "alive": alive,
+        "rows": rows,
+        "det": [flat[b - c:b] for b, c in zip(ends, counts.tolist(), strict=True)],
+        "msgs": [_int(c, "counter", 0, 2**62) for c in msgs],
+        "wall_s": _float(msg["wall_s"], "wall_s", 0.0),
     }

@@ -23,7 +23,7 @@ from typing import Any
 from agents.robot import BEHAVIOURS, TUNINGS, make_config
 from agents.route import ROUTE_NAMES
 from wire import keys
-from wire.messages import WireError, decode_outbox, encode
+from wire.messages import WireError, decode_outbox, outbox_rows, truth_message
 from wire.proc import die_with_parent, stop_event
 from wire.zsession import add_bus_arguments, check_bus_arguments
 from world.runlog import RunLog, write_summary
@@ -49,6 +49,7 @@ class WorldNodeConfig:
     out: Path | None
     ready_timeout_s: float
     parent_pid: int | None
+    wait_recorder: bool = False  # also wait for the recorder's token before the first tick
 
 
 @dataclass
@@ -171,11 +172,13 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     p.add_argument("--rate", type=float, default=None, help="real-time ticks per second")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--ready-timeout", type=float, default=30.0)
+    p.add_argument("--wait-recorder", action="store_true",
+                   help="start ticking only once the recorder (world.recorder) is on the bus")
     a = p.parse_args(argv)
     check_bus_arguments(p, a)
     return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,
                            a.seed, a.route, a.behaviour, a.tuning, a.rate, a.out,
-                           a.ready_timeout, a.parent_pid)
+                           a.ready_timeout, a.parent_pid, a.wait_recorder)
 
 
 def run(cfg: WorldNodeConfig) -> int:
@@ -204,6 +207,13 @@ def run(cfg: WorldNodeConfig) -> int:
             keys.all_alive_robots(cfg.run), lambda s: live.on_sample(
                 str(s.key_expr), s.kind == zenoh.SampleKind.PUT, tick_now[0]), history=True),
     ]
+    recorder_up = threading.Event()  # --- recording (docs/recording.md) ---
+    if cfg.wait_recorder:
+        subs.append(session.liveliness().declare_subscriber(
+            keys.alive_recorder(cfg.run), lambda s: recorder_up.set()
+            if s.kind == zenoh.SampleKind.PUT else None, history=True))
+    else:
+        recorder_up.set()
     token = session.liveliness().declare_token(keys.alive_world(cfg.run))
 
     def status(event: str, **extra: Any) -> None:
@@ -213,12 +223,12 @@ def run(cfg: WorldNodeConfig) -> int:
     code = 0
     log = RunLog(cfg.out, cfg.n, 0, robot_cfg.l_d_m)
     try:
-        while len(live()) < cfg.n and not stop.is_set():
+        while (len(live()) < cfg.n or not recorder_up.is_set()) and not stop.is_set():
             if time.monotonic() - t_start > cfg.ready_timeout_s:
                 missing = sorted(set(world.ids) - live())
-                print(f"world: robots {missing} not up after {cfg.ready_timeout_s} s",
-                      file=sys.stderr)
-                status("failed", reason="robots not ready", missing=missing)
+                who = f"robots {missing}" if missing else "the recorder"
+                print(f"world: {who} not up after {cfg.ready_timeout_s} s", file=sys.stderr)
+                status("failed", reason=f"{who} not ready", missing=missing)
                 return 2
             time.sleep(0.01)
         ready_s = time.monotonic() - t_start
@@ -245,8 +255,10 @@ def run(cfg: WorldNodeConfig) -> int:
             counters.missed += n_missing
             counters.late_ticks += n_missing > 0
             err = log.record(k, world.poses, outs)
-            truth_pub.put(encode({"tick": k, "poses": world.poses.tolist(),
-                                  "alive": sorted(alive)}))
+            truth_pub.put(truth_message(
+                k, world.t_s, world.poses, alive, outbox_rows(outs), world.inbox_ids,
+                [counters.sent, counters.delivered, counters.late, counters.invalid,
+                 counters.missed], time.perf_counter() - t0))
             world.apply(outs)
             ticks_done = k + 1
             if k % STATUS_EVERY_TICKS == 0 or k == cfg.steps - 1:

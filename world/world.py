@@ -49,6 +49,7 @@ class World:
         self.present = np.ones(cfg.n_robots, dtype=bool)  # bodies in the world
         self.broadcasts: dict[int, dict[str, Any]] = {}
         self.tick = 0
+        self.inbox_ids: list[list[int]] = [[] for _ in self.ids]  # last inboxes' detections
 
     @property
     def t_s(self) -> float:
@@ -63,8 +64,10 @@ class World:
         dets = self.detections()
         bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
         out = {}
+        self.inbox_ids = [[] for _ in self.ids]
         for i in self.ids if to is None else to:
             det = [[j, r, b] for j, r, b in dets[i]]
+            self.inbox_ids[i] = [d[0] for d in det]  # for the recording
             ids = [j for j, _, _ in dets[i] if j in bc_bytes]
             out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
                                   det, ids, bc_bytes)
