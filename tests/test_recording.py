@@ -1,45 +1,265 @@
-"""The Rerun recording of an in-process run, read back with rerun.chunk.RrdReader."""
+"""Rerun recordings of both engines, read back with rerun.chunk.RrdReader; crash safety."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
 from pathlib import Path
 
 import numpy as np
+import pytest
+from bus import alive, descendants, start, stop, wait_until
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from launcher.engine import RunConfig, run_inprocess
+from wire.messages import WireError, decode_truth, outbox_rows, truth_message
+
+pytestmark = [pytest.mark.timeout(120),
+              pytest.mark.filterwarnings("ignore:RRD file has no footer")]
+
+WORLD = {"/world/robots", "/world/trails", "/world/headings", "/world/follow", "/world/route",
+         "/world/leader_range", "/world/inbox/0", "/world/inbox/1"}
+SWARM = {"/swarm/mean_error_m", "/swarm/min_separation_m", "/swarm/untracked",
+         "/swarm/messages", "/swarm/ticks_per_s"}
 
 
-def series(path: Path, entity: str) -> tuple[np.ndarray, list[list[float]]]:
+def column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:  # type: ignore[type-arg]
+    """(steps, values) of one component of one entity, sorted by step."""
     from rerun.chunk import RrdReader
 
     steps, values = [], []
     for ch in RrdReader(str(path)).stream().filter(content=entity, has_timeline="step",
-                                                     components="Scalars:scalars"):
+                                                     components=component):
         rb = ch.to_record_batch()
         steps.append(rb.column("step").to_numpy())
-        values.extend(rb.column("Scalars:scalars").to_pylist())
+        values.extend(rb.column(component).to_pylist())
+    if not steps:
+        return np.zeros(0, dtype=np.int64), []
     t = np.concatenate(steps)
     order = np.argsort(t, kind="stable")
     return t[order], [values[i] for i in order]
 
 
-def test_recording_holds_the_run(tmp_path: Path) -> None:
+def scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    t, v = column(path, entity, "Scalars:scalars")
+    return t, np.array(v, dtype=float)
+
+
+def entity_paths(path: Path) -> set[str]:
     from rerun.chunk import RrdReader
 
+    return {c.entity_path for c in RrdReader(str(path)).stream()}
+
+
+def events(path: Path) -> list[tuple[int, str]]:
+    t, text = column(path, "/events", "TextLog:text")
+    return [(int(k), s[0] if isinstance(s, list) else s) for k, s in zip(t, text, strict=True)]
+
+
+def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ignore[type-arg]
+    """Entity paths, every step on the `step` timeline, every robot's series, and the
+    recorded errors against summary.json."""
+    paths = entity_paths(rrd)
+    assert WORLD | SWARM | {"/events", "/config"} <= paths
+    t, _ = column(rrd, "/world/robots", "Points2D:positions")
+    assert t.tolist() == list(range(steps))
+    for i in range(n):
+        t, v = scalars(rrd, f"/robots/{i}/cmd")
+        assert t.tolist() == list(range(steps)) and v.shape == (steps, 2)
+    for i in range(1, n):  # followers: error, gains, fitness
+        for name, width in (("error", 4), ("gains", 9), ("fitness", 2)):
+            t, v = scalars(rrd, f"/robots/{i}/{name}")
+            assert len(t) == steps and v.shape == (steps, width), (i, name)
+    t, err = scalars(rrd, "/swarm/mean_error_m")
+    tail = err[t >= steps - 100, 0]
+    assert math.isclose(float(np.nanmean(tail)), s["mean_error_m"], rel_tol=1e-9)
+    per_robot = np.stack([scalars(rrd, f"/robots/{i}/error")[1][:, 3] for i in range(1, n)])
+    with warnings.catch_warnings():  # steps where nobody tracks: NaN in both
+        warnings.simplefilter("ignore", RuntimeWarning)
+        assert np.allclose(np.nanmean(per_robot, axis=0), err[:, 0], equal_nan=True)
+    _, sep = scalars(rrd, "/swarm/min_separation_m")
+    assert abs(sep.min() - s["min_separation_m"]) < 0.02  # the final poses are not a frame
+    _, msgs = scalars(rrd, "/swarm/messages")
+    assert msgs.shape == (steps, 3)
+    pos = column(rrd, "/world/robots", "Points2D:positions")[1][-1]
+    assert len(pos) == n
+
+
+def test_inprocess_recording_holds_the_run(tmp_path: Path) -> None:
     n, steps = 5, 300
     s = run_inprocess(RunConfig(n, steps, 2), tmp_path, record=True)
     rrd = tmp_path / "run.rrd"
-    store = RrdReader(str(rrd)).stream().collect()
-    paths = {c.entity_path for c in store.stream()}
-    assert {"/world/robots", "/world/headings", "/world/follow", "/swarm/mean_error_m",
-            "/swarm/min_separation_m", "/events", "/config"} <= paths
-    for i in range(1, n):
-        assert {f"/robots/{i}/cmd", f"/robots/{i}/error", f"/robots/{i}/gains"} <= paths
-    t, _ = series(rrd, "/robots/1/cmd")
-    assert t.tolist() == list(range(steps))  # every step on the step timeline
-    t, err = series(rrd, "/swarm/mean_error_m")
-    tail = [e[0] for k, e in zip(t, err, strict=True) if k >= steps - 100]
-    assert math.isclose(float(np.mean(tail)), s["mean_error_m"], rel_tol=1e-12)
-    _, sep = series(rrd, "/swarm/min_separation_m")
-    assert math.isclose(min(x[0] for x in sep), s["min_separation_m"], rel_tol=0, abs_tol=0.02)
+    check_recording(rrd, s, n, steps)
+    _, msgs = scalars(rrd, "/swarm/messages")
+    assert (msgs == [n, 0, 0]).all()
+    text = [e for _, e in events(rrd)]
+    assert text[0].startswith("start:") and text[-1].startswith("end:")
+    final = column(rrd, "/world/robots", "Points2D:positions")[1][-1]
+    assert np.allclose(final[1], run_inprocess(RunConfig(n, steps - 1, 2), None)[
+        "final_poses"]["1"][:2], atol=1e-5)  # positions of the last frame are float32
+
+
+def spawn(tmp: Path, *args: str) -> tuple[int, dict]:  # type: ignore[type-arg]
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out", str(tmp),
+                        "--quiet", *args], capture_output=True, text=True, timeout=120)
+    return p.returncode, json.loads((tmp / "summary.json").read_text())
+
+
+def test_spawn_recording_matches_summary(tmp_path: Path) -> None:
+    n, steps = 5, 200
+    rc, s = spawn(tmp_path, "--n", str(n), "--steps", str(steps), "--seed", "2")
+    assert rc == 0
+    rrd = tmp_path / "run.rrd"
+    check_recording(rrd, s, n, steps)
+    rec = [p for p in s["processes"] if p["role"] == "recorder"]
+    assert len(rec) == 1 and rec[0]["exit_code"] == 0 and not alive(rec[0]["pid"])
+    _, msgs = scalars(rrd, "/swarm/messages")
+    assert msgs[:, 0].sum() == s["messages"]["delivered"] and msgs[:, 2].sum() == 0
+    text = [e for _, e in events(rrd)]
+    assert text[0].startswith("start:") and text[-1].startswith("end:")
+    assert sum("up (on the bus)" in e for e in text) == n + 1  # robots and the world
+    assert any("down (left the bus)" in e for e in text)
+    assert any(e.startswith("launcher: 6 of 6 processes exited 0") for e in text)
+    verify(rrd)
+
+
+def verify(rrd: Path, footers: bool = True) -> None:
+    cmd = ["rerun", "rrd", "verify", str(rrd)] + ([] if footers else ["--check-footers=false"])
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr[-2000:]
+
+
+def wait_for_flushed_steps(rrd: Path, at_least: int, timeout: float) -> None:
+    """Until the file holds `at_least` steps of the map (read back while being written)."""
+    def enough() -> bool:
+        try:
+            t, _ = column(rrd, "/world/robots", "Points2D:positions")
+        except Exception:  # noqa: BLE001 - a file being written may end mid-message
+            return False
+        return len(t) >= at_least
+    wait_until(enough, timeout, f"{at_least} steps flushed to {rrd}")
+
+
+def test_ctrl_c_leaves_a_complete_recording(tmp_path: Path) -> None:
+    p = start("launcher.cli", "spawn", "--n", "4", "--steps", "100000", "--out",
+              str(tmp_path), "--quiet")
+    rrd = tmp_path / "run.rrd"
+    try:
+        wait_for_flushed_steps(rrd, 20, 60)
+        kids = descendants(p.pid)
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=60) == 130
+        assert not any(alive(k) for k in kids)
+    finally:
+        stop([p])
+    verify(rrd)  # footer written
+    s = json.loads((tmp_path / "summary.json").read_text())
+    t, _ = column(rrd, "/world/robots", "Points2D:positions")
+    assert s["interrupted"] and t.tolist() == list(range(s["steps"]))  # every tick integrated
+    assert events(rrd)[-1][1].startswith("interrupted:")
+
+
+def test_sigkill_of_the_launcher_keeps_what_was_flushed(tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    p = start("launcher.cli", "spawn", "--n", "4", "--steps", "100000", "--out",
+              str(tmp_path), "--quiet")
+    rrd = tmp_path / "run.rrd"
+    try:
+        wait_for_flushed_steps(rrd, 20, 60)
+        kids = descendants(p.pid)
+        p.kill()
+        p.wait()
+        wait_until(lambda: not any(alive(k) for k in kids), 10, "children to die")
+    finally:
+        stop([p])
+    verify(rrd, footers=False)  # no footer after SIGKILL, but every message is whole
+    with pytest.warns(Warning, match="no footer"):
+        RrdReader(str(rrd)).stream().collect()  # reads without error
+    t, _ = column(rrd, "/world/robots", "Points2D:positions")
+    assert len(t) >= 20 and t.tolist() == list(range(len(t)))  # a whole prefix of the run
+    _, err = scalars(rrd, "/robots/1/error")
+    assert len(err) >= 20
+
+
+def test_ctrl_c_of_simulate_closes_the_recording(tmp_path: Path) -> None:
+    p = start("launcher.cli", "simulate", "--n", "5", "--steps", "100000", "--out",
+              str(tmp_path), "--quiet")
+    rrd = tmp_path / "run.rrd"
+    try:
+        wait_for_flushed_steps(rrd, 20, 60)
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=30) == 130
+    finally:
+        stop([p])
+    verify(rrd)
+    assert events(rrd)[-1][1].startswith("interrupted at step")
+
+
+def test_summary_events_reach_the_log(tmp_path: Path) -> None:
+    from world.recording import Recorder
+
+    rec = Recorder(tmp_path / "r.rrd", "t", {"seed": 1}, 3, 0.1, [(0.0, 0.0)], 10.0)
+    rec.close("end: test", {"events": [{"tick": 7, "text": "fault: robot 2 killed"},
+                                       {"step": 9, "event": "election", "leader": 1}]})
+    assert (7, "fault: robot 2 killed") in events(tmp_path / "r.rrd")
+    assert (9, "event election, leader 1") in events(tmp_path / "r.rrd")
+
+
+def test_view_without_a_display_prints_the_command(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    cmd = [sys.executable, "-m", "launcher.cli", "view", str(tmp_path)]
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    (tmp_path / "run.rrd").write_bytes(b"")
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    assert p.returncode == 0 and f"rerun {tmp_path / 'run.rrd'}" in p.stdout
+
+
+def good_truth(n: int = 3) -> bytes:
+    out = {"id": 1, "seq": 1, "tick": 0, "cmd": [0.1, 0.0],
+           "bc": {"role": "follower", "side": 1, "target": 0},
+           "tel": {"e": None, "gains": [1.0] * 9, "fbest": 0.5, "fmean": None}}
+    return truth_message(0, 0.0, np.zeros((n, 3)), {0, 1}, outbox_rows({1: out}),
+                         [[1], [0], []], [0, 0, 0, 0, 0], 0.0)
+
+
+def test_truth_round_trip() -> None:
+    t = decode_truth(good_truth(), 3)
+    assert t["det"] == [[1], [0], []] and t["rows"].shape == (1, 17)
+    assert t["rows"][0, :4].tolist() == [1, 0, 1, 0] and math.isnan(t["rows"][0, 16])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_malformed_truth_raises_wire_error_only(data: st.DataObject) -> None:
+    raw = bytearray(good_truth())
+    for _ in range(data.draw(st.integers(1, 4))):
+        raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
+    cut = data.draw(st.integers(1, len(raw)))
+    try:
+        decode_truth(bytes(raw[:cut]), 3)
+    except WireError:
+        pass
+
+
+def test_recorder_counts_and_drops_bad_ticks() -> None:
+    from world.recorder import TickLog
+
+    frames = []
+
+    class Sink:
+        def add(self, f: object) -> None:
+            frames.append(f)
+
+    log = TickLog(Sink(), 3, 1.0)
+    for b in (b"\x00junk", good_truth(4), good_truth(), time.__name__.encode()):
+        log.on_tick(b)
+    assert log.invalid == 3 and log.ticks == 1 and frames[0].role.tolist() == [4, 1, 4]

@@ -199,7 +199,8 @@ class Follower:
                 if not self.cfg.control_stdin:
                     self.end_by = time.monotonic() + 0.5
         elif kind == "alive":
-            ev = liveliness_event(*item, world_done=self.world_done)
+            key, up = item
+            ev = liveliness_event(key, up, self.world_done)
             if ev is not None:
                 self.rec.event(ev[0], level=ev[1])
         elif kind == "ctl":

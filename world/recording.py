@@ -151,7 +151,7 @@ def blueprint(inboxes: list[int], focus: int) -> Any:
     trail = rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
         "step", start=rrb.TimeRangeBoundary.cursor_relative(seq=-TRAIL_STEPS),
         end=rrb.TimeRangeBoundary.cursor_relative()))
-    overrides: dict[str, Any] = {"world/trails": trail}
+    overrides: dict[Any, Any] = {"world/trails": trail}
     for i in inboxes:
         if i not in (0, focus):
             overrides[f"world/inbox/{i}"] = rrb.EntityBehavior(visible=False)
@@ -344,6 +344,7 @@ class Recorder:
 
     def _send_robots(self, frames: list[TickFrame], steps: np.ndarray) -> None:
         answered = np.stack([f.answered for f in frames])  # (T, N)
+        leading = np.stack([f.role for f in frames]) == LEADER
         series = {"error": np.stack([f.error for f in frames]),
                   "cmd": np.stack([f.cmd for f in frames]),
                   "gains": np.stack([f.gains for f in frames]),
@@ -355,8 +356,8 @@ class Recorder:
                 continue
             for name, values in series.items():
                 v = values[rows, i]
-                if np.isnan(v).all():
-                    continue  # the leader has no error, gains or fitness
+                if np.isnan(v).all() and leading[rows, i].all():
+                    continue  # a leader has no error, gains or fitness
                 self._cols(f"robots/{i}/{name}", steps[rows], S(scalars=v))
 
     def close(self, text: str, summary: dict[str, Any] | None = None) -> None:

@@ -67,7 +67,7 @@ class World:
         self.inbox_ids = [[] for _ in self.ids]
         for i in self.ids if to is None else to:
             det = [[j, r, b] for j, r, b in dets[i]]
-            self.inbox_ids[i] = [d[0] for d in det]  # for the recording
+            self.inbox_ids[i] = [j for j, _, _ in dets[i]]  # for the recording
             ids = [j for j, _, _ in dets[i] if j in bc_bytes]
             out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
                                   det, ids, bc_bytes)
