@@ -133,12 +133,13 @@ def liveliness_event(key: str, up: bool, world_done: bool) -> tuple[str, str] | 
     if rid is not None:
         who = f"robot {rid}"
     elif key.endswith("/alive/world"):
-        who = "world"
+        who = "world"  # its token goes as it ends: its exit is in the launcher's last line
     else:
         return None
     if up:
         return f"{who} up (on the bus)", "INFO"
-    return f"{who} down (left the bus)", "INFO" if world_done else "WARN"
+    return f"{who} down (left the bus)", "WARN" if rid is not None and not world_done \
+        else "INFO"
 
 
 def status_event(st: dict[str, Any]) -> tuple[str, str] | None:

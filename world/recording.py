@@ -175,7 +175,9 @@ def blueprint(inboxes: list[int], focus: int) -> Any:
                  rrb.TextDocumentView(origin="/config", name="configuration")),
         row_shares=[2, 2, 2, 2])
     return rrb.Blueprint(rrb.Horizontal(world, plots, column_shares=[3, 2]),
-                         collapse_panels=False)
+                         rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(state="collapsed", timeline="step"))
 
 
 class Recorder:
