@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", type=Path, default=Path("docs"))
     a = ap.parse_args(argv)
-    rows = {"spawn": [], "inprocess": []}
+    rows: dict[str, list[dict]] = {"spawn": [], "inprocess": []}  # type: ignore[type-arg]
     for n in [int(x) for x in a.sizes.split(",")]:
         for mode, run in (("spawn", spawn), ("inprocess", inprocess)):
             r = measure(run, n, TICKS.get(n, 200), a.repeats)
