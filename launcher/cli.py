@@ -1,6 +1,7 @@
 """`launcher`: the command line of bso-swarm.
 
     launcher simulate --n N --steps S --seed K --out DIR [--route straight|uturn]
+    launcher record --run ID --connect tcp/HOST:PORT --n N --out DIR
     launcher view DIR
 
 Every subcommand has the shape main(argv) -> exit code; a bad option or value prints one
@@ -62,9 +63,13 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
                    help="bso: online BSO-OS gains (the paper); fixed: the best fixed set")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--no-record", action="store_true",
-                   help="skip the Rerun recording DIR/run.rrd (written by default; "
-                   "docs/recording.md)")
+
+
+def _add_record_options(p: argparse.ArgumentParser, skip: bool = True) -> None:
+    if skip:
+        p.add_argument("--no-record", action="store_true",
+                       help="skip the Rerun recording DIR/run.rrd (written by default; "
+                       "docs/recording.md)")
     p.add_argument("--record-inboxes", type=_inbox_ids, default=INBOXES_DEFAULT,
                    metavar="IDS|all", help="robots whose inbox lines the recording draws "
                    f"(default {','.join(map(str, INBOXES_DEFAULT))}: the leader and robot 1; "
@@ -160,7 +165,26 @@ def cmd_world(args: argparse.Namespace) -> int:
             "--ready-timeout", str(args.ready_timeout)]
     if args.rate is not None:
         argv += ["--rate", str(args.rate)]
+    if args.wait_recorder:
+        argv += ["--wait-recorder"]
     return node.main(argv)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """The recorder alone, on a router, for a run spread over machines (docs/recording.md)."""
+    import json
+
+    from world import recorder
+
+    out = _out_dir(args, "world")
+    conf = {"mode": "distributed", "n_robots": args.n, "steps": args.steps, "seed": args.seed,
+            "route": args.route, "behaviour": args.behaviour, "tuning": args.tuning,
+            "run_id": args.run, "command_line": _command_line()}
+    inboxes = "all" if args.record_inboxes is None else ",".join(map(str, args.record_inboxes))
+    return recorder.main(["--run", args.run, *_bus_args(args), "--n", str(args.n), "--seed",
+                          str(args.seed), "--route", args.route, "--behaviour", args.behaviour,
+                          "--tuning", args.tuning, "--out", str(out / "run.rrd"),
+                          "--config-json", json.dumps(conf), "--inboxes", inboxes])
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
@@ -247,9 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     sim = sub.add_parser("simulate", help="world and all robots in one process (deterministic)")
     _add_run_options(sim, default_n=11, default_steps=1000)
+    _add_record_options(sim)
     sim.set_defaults(func=cmd_simulate)
     sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
     _add_run_options(sp, default_n=21, default_steps=600)
+    _add_record_options(sp)
     sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
                     help="real-time mode: ticks per second on the wall clock (default: "
                     "lockstep)")
@@ -264,7 +290,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bus_options(wo)
     wo.add_argument("--rate", type=_positive_float("--rate"), default=None)
     wo.add_argument("--ready-timeout", type=_positive_float("--ready-timeout"), default=60.0)
+    wo.add_argument("--wait-recorder", action="store_true",
+                    help="start ticking only once `launcher record` is on the bus")
     wo.set_defaults(func=cmd_world)
+    rc = sub.add_parser("record", help="the recorder alone, connected to a router: writes "
+                        "DIR/run.rrd of a `launcher world` run")
+    _add_run_options(rc, default_n=21, default_steps=600)
+    _add_record_options(rc, skip=False)
+    _add_bus_options(rc)
+    rc.set_defaults(func=cmd_record)
     ro = sub.add_parser("robots", help="a group of robot processes, connected to a router")
     ro.add_argument("--ids", type=_ids, required=True, help="robot ids, e.g. 0-10,12")
     ro.add_argument("--seed", type=_positive_int("--seed", 0), default=1)

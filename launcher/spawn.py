@@ -219,12 +219,12 @@ class Supervisor:
         if not c.zygote:
             for i, argv in robot_args.items():
                 self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
-            return
-        self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
-        for i, argv in robot_args.items():
-            self.zygote.spawn(i, argv)
-        for i, fp in sorted(self.zygote.collect(c.n).items()):
-            self.children.append(Child("robot", i, fp))
+        else:
+            self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
+            for i, argv in robot_args.items():
+                self.zygote.spawn(i, argv)
+            for i, fp in sorted(self.zygote.collect(c.n).items()):
+                self.children.append(Child("robot", i, fp))
         self.record_event(self._started_line())
 
     def world(self) -> Child:

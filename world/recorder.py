@@ -186,6 +186,7 @@ class Follower:
         self.world_done = False
         self.summary: dict[str, Any] | None = None
         self.end_by: float | None = None  # monotonic deadline once the end is known
+        self.cpu0 = time.process_time()  # after the imports: what recording itself costs
 
     def handle(self, kind: str, item: Any) -> None:
         if kind == "tick":
@@ -225,6 +226,9 @@ class Follower:
         if self.ticks.invalid:
             self.rec.event(f"recorder: {self.ticks.invalid} malformed world ticks dropped",
                            level="WARN")
+        cpu = time.process_time() - self.cpu0
+        self.rec.event(f"recorder: {self.ticks.ticks} ticks recorded, {cpu:.2f} s CPU while "
+                       f"recording ({1e3 * cpu / max(self.ticks.ticks, 1):.2f} ms a tick)")
         if self.summary:
             self.rec.close(end_line(self.summary), self.summary)
         else:
