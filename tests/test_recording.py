@@ -263,3 +263,11 @@ def test_recorder_counts_and_drops_bad_ticks() -> None:
     for b in (b"\x00junk", good_truth(4), good_truth(), time.__name__.encode()):
         log.on_tick(b)
     assert log.invalid == 3 and log.ticks == 1 and frames[0].role.tolist() == [4, 1, 4]
+
+
+def test_robots_and_world_never_import_rerun() -> None:
+    """Importing rerun costs ~93 MiB: only the recorder (and launcher view) may."""
+    code = ("import sys, agents.node, agents.zygote, world.node, launcher.cli, launcher.spawn; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rerun'))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert p.stdout.strip() == "[]"
