@@ -19,7 +19,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from launcher.engine import RunConfig, run_inprocess
-from wire.messages import WireError, decode_truth, outbox_rows, truth_message
+from wire.messages import (
+    WireError,
+    decode_inbox,
+    decode_outbox,
+    decode_truth,
+    encode,
+    outbox_message,
+    outbox_rows,
+    truth_message,
+)
+from world.faults import Crash, Drop, FaultPlan, FaultRunner
 
 pytestmark = [pytest.mark.timeout(120),
               pytest.mark.filterwarnings("ignore:RRD file has no footer")]
@@ -94,7 +104,7 @@ def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ig
 
 def test_inprocess_recording_holds_the_run(tmp_path: Path) -> None:
     n, steps = 5, 300
-    s = run_inprocess(RunConfig(n, steps, 2), tmp_path, record=True)
+    s = run_inprocess(RunConfig(n, steps, 1), tmp_path, record=True)
     rrd = tmp_path / "run.rrd"
     check_recording(rrd, s, n, steps)
     _, msgs = scalars(rrd, "/swarm/messages")
@@ -102,7 +112,7 @@ def test_inprocess_recording_holds_the_run(tmp_path: Path) -> None:
     text = [e for _, e in events(rrd)]
     assert text[0].startswith("start:") and text[-1].startswith("end:")
     final = column(rrd, "/world/robots", "Points2D:positions")[1][-1]
-    assert np.allclose(final[1], run_inprocess(RunConfig(n, steps - 1, 2), None)[
+    assert np.allclose(final[1], run_inprocess(RunConfig(n, steps - 1, 1), None)[
         "final_poses"]["1"][:2], atol=1e-5)  # positions of the last frame are float32
 
 
@@ -136,11 +146,13 @@ def verify(rrd: Path, footers: bool = True) -> None:
     assert p.returncode == 0, p.stderr[-2000:]
 
 
-def wait_for_flushed_steps(rrd: Path, at_least: int, timeout: float) -> None:
+def wait_for_flushed_steps(rrd: Path, at_least: int, timeout: float,
+                           entity: str = "/world/robots",
+                           component: str = "Points2D:positions") -> None:
     """Until the file holds `at_least` steps of the map (read back while being written)."""
     def enough() -> bool:
         try:
-            t, _ = column(rrd, "/world/robots", "Points2D:positions")
+            t, _ = column(rrd, entity, component)
         except Exception:  # noqa: BLE001 - a file being written may end mid-message
             return False
         return len(t) >= at_least
@@ -173,7 +185,8 @@ def test_sigkill_of_the_launcher_keeps_what_was_flushed(tmp_path: Path) -> None:
               str(tmp_path), "--quiet")
     rrd = tmp_path / "run.rrd"
     try:
-        wait_for_flushed_steps(rrd, 20, 60)
+        # robot series are the last entities of a flush: the map alone may be on disk first
+        wait_for_flushed_steps(rrd, 20, 60, "/robots/1/error", "Scalars:scalars")
         kids = descendants(p.pid)
         p.kill()
         p.wait()
@@ -225,7 +238,7 @@ def test_view_without_a_display_prints_the_command(tmp_path: Path) -> None:
 
 def good_truth(n: int = 3) -> bytes:
     out = {"id": 1, "seq": 1, "tick": 0, "cmd": [0.1, 0.0],
-           "bc": {"role": "follower", "side": 1, "target": 0},
+           "bc": {"role": "follower", "side": 1, "target": 0, "epoch": 2},
            "tel": {"e": None, "gains": [1.0] * 9, "fbest": 0.5, "fmean": None}}
     return truth_message(0, 0.0, np.zeros((n, 3)), {0, 1}, outbox_rows({1: out}),
                          [[1], [0], []], [0, 0, 0, 0, 0], 0.0)
@@ -233,8 +246,9 @@ def good_truth(n: int = 3) -> bytes:
 
 def test_truth_round_trip() -> None:
     t = decode_truth(good_truth(), 3)
-    assert t["det"] == [[1], [0], []] and t["rows"].shape == (1, 17)
+    assert t["det"] == [[1], [0], []] and t["rows"].shape == (1, 18)
     assert t["rows"][0, :4].tolist() == [1, 0, 1, 0] and math.isnan(t["rows"][0, 16])
+    assert t["rows"][0, 17] == 2  # the epoch
 
 
 @settings(max_examples=300, deadline=None)
@@ -248,6 +262,59 @@ def test_malformed_truth_raises_wire_error_only(data: st.DataObject) -> None:
         decode_truth(bytes(raw[:cut]), 3)
     except WireError:
         pass
+
+
+def leader_changes(ev: list[tuple[int, str]]) -> list[list]:  # type: ignore[type-arg]
+    """[[step, [ids]], ...] from the "robot i leads, epoch e" lines (LeaderLog), as
+    summary.json's leaders_over_time lists them (a new epoch of the same leader is no change)."""
+    out: list[list] = []  # type: ignore[type-arg]
+    for k, e in ev:
+        if e != "no robot leads" and not (e.startswith("robot ") and " leads, epoch " in e):
+            continue
+        ids = [] if e == "no robot leads" else sorted(int(p.split()[1]) for p in e.split("; "))
+        if not out or out[-1][1] != ids:
+            out.append([k, ids])
+    return out
+
+
+def test_faults_and_leaders_in_the_inprocess_recording(tmp_path: Path) -> None:
+    """Each fault once at its step (summary.json lists them again), who leads as the
+    summary says, and the crashed leader still on the map, standing still."""
+    plan = FaultPlan((Crash(150, "leader"), Drop(0, 0.3)))
+    s = run_inprocess(RunConfig(7, 400, 1), tmp_path, record=True, plan=plan)
+    ev = events(tmp_path / "run.rrd")
+    assert [(k, e.split(" (")[0]) for k, e in ev if e.startswith("fault ")] == [
+        (0, "fault drop at step 0"), (150, "fault crash robots [0] at step 150")]
+    assert [e["step"] for e in s["events"]] == [0, 150]
+    assert (0, "robot 0 leads, epoch 0") in ev
+    assert leader_changes(ev) == s["leaders_over_time"]
+    assert len(s["leaders_over_time"]) >= 3  # robot 0, nobody, a new leader
+    _, pos = column(tmp_path / "run.rrd", "/world/robots", "Points2D:positions")
+    assert len(pos) == 400 and all(len(p) == 7 for p in pos)
+    assert pos[151][0] == pos[-1][0] != pos[149][0]
+
+
+def test_inbox_ids_are_the_broadcasts_heard() -> None:
+    """World.inbox_ids (the recording's inbox lines) lists exactly the broadcasts each inbox
+    carries, on the plain path and on the fault path (drops), where some detected robots go
+    unheard."""
+    from agents.robot import Robot, RobotConfig
+    from world.world import World, WorldConfig
+
+    for plan in (FaultPlan(), FaultPlan((Drop(0, 0.5),))):
+        world = World(WorldConfig(7), 3)
+        FaultRunner(plan, world, 3, 0)
+        robots = {i: Robot(i, RobotConfig(), 3, leader=i == 0) for i in world.ids}
+        heard = detected = 0
+        for _ in range(20):
+            outs = {}
+            for i, data in world.inbox_bytes().items():
+                inbox = decode_inbox(data, expect_to=i)
+                assert world.inbox_ids[i] == [j for j, _ in inbox["bc"]]
+                heard, detected = heard + len(inbox["bc"]), detected + len(inbox["det"])
+                outs[i] = decode_outbox(encode(outbox_message(robots[i].step(inbox))), i)
+            world.apply(outs)
+        assert heard > 0 and (heard < 0.7 * detected if plan else heard > 0.9 * detected)
 
 
 def test_recorder_counts_and_drops_bad_ticks() -> None:

@@ -11,7 +11,10 @@ outbox (robot i -> world, one per tick): the robot's command, broadcast and tele
 broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
             "lx", "ly": relayed offset to the leader, compass frame, or None,
-            "formed": bool, tracking its slot closely (the leader: always)}
+            "formed": bool, tracking its slot closely (the leader: always),
+            "epoch": leadership epoch of the claim held or relayed, "lid": that leader's id
+            (-1 none), "cand", "crank": candidate supported in an election and its rank
+            (-1 both outside an election)}
 (docs/protocol.md has every field).
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
@@ -107,6 +110,10 @@ BC_SPEC: dict[str, tuple[str, float, float]] = {
     "formed": ("b", 0, 0),
     "lx": ("of", -LIMIT_ABS, LIMIT_ABS),
     "ly": ("of", -LIMIT_ABS, LIMIT_ABS),
+    "epoch": ("i", 0, 2**31),
+    "lid": ("i", -1, MAX_ID),
+    "cand": ("i", -1, MAX_ID),
+    "crank": ("i", -1, MAX_ROBOTS),
 }
 _BC_KEYS = frozenset(BC_SPEC)
 
@@ -134,6 +141,10 @@ def check_broadcast(bc: Any) -> dict[str, Any]:
         raise WireError("lh, lx and ly must be all null or all numbers")
     if (bc["lh"] is None) != (bc["lseq"] == -1):
         raise WireError("lseq must be -1 exactly when lh is null")
+    if (bc["lh"] is None) != (bc["lid"] == -1):
+        raise WireError("lid must be -1 exactly when lh is null")
+    if (bc["cand"] == -1) != (bc["crank"] == -1):
+        raise WireError("cand and crank must be -1 together")
     return bc
 
 
@@ -247,7 +258,7 @@ TRUTH_FIELDS = {"schema", "kind", "tick", "t", "poses", "alive", "outs", "det", 
                 "msgs", "wall_s"}
 TRUTH_COUNTERS = ("sent", "delivered", "late", "invalid", "missed")  # world.node.Counters
 OUT_ROW_FIELDS = ("id", "leader", "side", "target", "v", "w", "kxp", "kxi", "kxd", "kyp",
-                  "kyi", "kyd", "ktp", "kti", "ktd", "fbest", "fmean")
+                  "kyi", "kyd", "ktp", "kti", "ktd", "fbest", "fmean", "epoch")
 MAX_TRUTH_BYTES = 1 << 20  # the zenoh link limit (a tick of N = 1000 is ~0.2 MB)
 
 
@@ -263,7 +274,7 @@ def outbox_rows(outs: dict[int, dict[str, Any]]) -> Any:
         g = tel["gains"] or (nan,) * 9
         rows.append((i, 1.0 if bc["role"] == "leader" else 0.0, bc["side"], bc["target"],
                      *o["cmd"], *g, nan if tel["fbest"] is None else tel["fbest"],
-                     nan if tel["fmean"] is None else tel["fmean"]))
+                     nan if tel["fmean"] is None else tel["fmean"], bc["epoch"]))
     return np.array(rows, dtype="<f8").reshape(-1, len(OUT_ROW_FIELDS))
 
 
@@ -271,8 +282,9 @@ def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
                   det: list[list[int]], msgs: list[int], wall_s: float) -> bytes:
     """world/tick: the ground truth of tick k for observers and the recorder: poses before
     the tick's move (float64 N x 3), the outboxes integrated at it (`outbox_rows`), the ids
-    each inbox of the tick detected (int32, concatenated, with per-robot counts `det_n`),
-    the world's cumulative message counters TRUTH_COUNTERS and seconds since tick 0."""
+    whose broadcast each inbox of the tick carried, after any link faults (int32,
+    concatenated, with per-robot counts `det_n`), the world's cumulative message counters
+    TRUTH_COUNTERS and seconds since tick 0."""
     return encode({"schema": SCHEMA_VERSION, "kind": "tick", "tick": tick, "t": t,
                    "poses": np.ascontiguousarray(poses, dtype="<f8").tobytes(),
                    "alive": sorted(alive), "outs": rows.astype("<f8").tobytes(),
@@ -304,6 +316,10 @@ def decode_truth(data: bytes, n: int) -> dict[str, Any]:
         raise WireError("outbox rows need distinct ids below n")
     if not np.isfinite(rows[:, 1:6]).all() or np.abs(rows[:, 1:6]).max(initial=0.0) > MAX_ID:
         raise WireError("outbox rows: role, side, target and command must be finite")
+    ep = rows[:, len(OUT_ROW_FIELDS) - 1]
+    if not np.isfinite(ep).all() or (ep != np.round(ep)).any() \
+            or np.abs(ep).max(initial=0.0) > 2**31:
+        raise WireError("outbox rows: the epoch must be an integer")
     if (counts < 0).any() or counts.sum() != len(ids) or (len(ids) and (ids.min() < 0
                                                                      or ids.max() >= n)):
         raise WireError("det must list robot ids below n")

@@ -193,7 +193,9 @@ class Follower:
             self.ticks.on_tick(item)
         elif kind == "status":
             st = _json(item)
-            ev = status_event(st) if st is not None else None
+            # faults: logged at their step, once (summary.json lists them again at the end)
+            done = st is not None and st.get("event") == "fault" and self.rec.fault(st)
+            ev = status_event(st) if st is not None and not done else None
             if ev is not None:
                 self.rec.event(ev[0], level=ev[1])
             if st is not None and st.get("event") in ("done", "failed"):

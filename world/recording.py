@@ -64,19 +64,21 @@ class TickFrame:
     cmd: np.ndarray  # (N, 2) v m/s, w rad/s as sent
     gains: np.ndarray  # (N, 9) in use; NaN when none
     fitness: np.ndarray  # (N, 2) BSO best and mean fitness; NaN when none
-    inbox: list[list[int]]  # per robot: the ids its inbox of this tick detected
+    inbox: list[list[int]]  # per robot: the ids whose broadcast its inbox of this tick carried
     mean_error_m: float  # over the followers that track someone; NaN if none (swarm.csv)
     min_separation_m: float
     untracked: int
     messages: tuple[int, int, int]  # delivered, late, invalid during this tick
     ticks_per_s: float  # wall-clock rate of the last few ticks; NaN if unknown
+    epoch: np.ndarray  # (N,) leadership epoch held or relayed by an answering robot, -1 else
 
 
 def tick_frame(step: int, poses: np.ndarray, rows: np.ndarray, inbox: list[list[int]],
                l_d_m: float, messages: tuple[int, int, int], ticks_per_s: float = math.nan,
                present: np.ndarray | None = None) -> TickFrame:
     """The frame of tick `step`: poses before the move; `rows`, the outboxes integrated at
-    it (wire.messages.outbox_rows: id, leader, side, target, v, w, 9 gains, fbest, fmean).
+    it (wire.messages.outbox_rows: id, leader, side, target, v, w, 9 gains, fbest, fmean,
+    epoch).
 
     True errors are scored exactly as world.runlog.RunLog scores them (eq. 5 on ground
     truth, for the target and wing each follower reports), so the recording agrees with
@@ -89,8 +91,10 @@ def tick_frame(step: int, poses: np.ndarray, rows: np.ndarray, inbox: list[list[
     cmd = np.full((n, 2), math.nan)
     gains = np.full((n, 9), math.nan)
     fitness = np.full((n, 2), math.nan)
+    epoch = np.full(n, -1, dtype=np.int64)
     ids = rows[:, 0].astype(np.int64)
     answered[ids] = True
+    epoch[ids] = rows[:, 17]
     cmd[ids], gains[ids], fitness[ids] = rows[:, 4:6], rows[:, 6:15], rows[:, 15:17]
     errs = []
     untracked = 0
@@ -111,7 +115,57 @@ def tick_frame(step: int, poses: np.ndarray, rows: np.ndarray, inbox: list[list[
             untracked += 1
     return TickFrame(step, np.asarray(poses, dtype=float), role, target, answered, error,
                      cmd, gains, fitness, inbox, float(np.mean(errs)) if errs else math.nan,
-                     min_separation(poses, present), untracked, messages, ticks_per_s)
+                     min_separation(poses, present), untracked, messages, ticks_per_s, epoch)
+
+
+LEADER_SILENT_TICKS = 5  # a leader missing from this many ticks' outboxes no longer leads
+# (one late outbox in spawn must not log a change of leader)
+
+
+class LeaderLog:
+    """The `events` lines for changes of who leads (elections, split groups), from the
+    frames alone: a robot leads while its outboxes say so; a silent one stops leading after
+    LEADER_SILENT_TICKS ticks without an outbox (the line is then dated the step after its
+    last one). Pure: `update` returns (text, level, step), if anything changed."""
+
+    def __init__(self) -> None:
+        self.last_seen: dict[int, int] = {}  # leader id -> step of its last leader outbox
+        self.epoch: dict[int, int] = {}
+        self.logged: tuple[tuple[int, int], ...] | None = None
+
+    def update(self, f: TickFrame) -> tuple[str, str, int] | None:
+        step = f.step
+        silent = [i for i, k in self.last_seen.items() if f.step - k >= LEADER_SILENT_TICKS]
+        if silent:
+            step = max(self.last_seen[i] for i in silent) + 1
+        for i in [*silent, *(i for i in self.last_seen if f.answered[i])]:  # or stepped down
+            self.last_seen.pop(i, None)
+        lead = np.flatnonzero(f.role == LEADER).tolist()  # role LEADER: it answered
+        for i in lead:
+            self.last_seen[i], self.epoch[i] = f.step, int(f.epoch[i])
+        now = tuple(sorted((i, self.epoch[i]) for i in self.last_seen))
+        if now == self.logged:
+            return None
+        first, self.logged = self.logged is None, now
+        if lead or not silent:
+            step = f.step
+        if not now:
+            return "no robot leads", "WARN", step
+        text = "; ".join(f"robot {i} leads, epoch {e}" for i, e in now)
+        return text, "INFO" if len(now) == 1 or first else "WARN", step
+
+
+def fault_line(ev: Any) -> tuple[str, int | None, str] | None:
+    """(text, step, level) of a fault event (world.faults: {step, kind, ids, detail, fault}),
+    None if `ev` is not one (a world status comes from the bus: anyone may write there)."""
+    from world.faults import describe_event
+
+    if not isinstance(ev, dict) or not isinstance(ev.get("kind"), str) \
+            or not isinstance(ev.get("step"), int) or not isinstance(ev.get("ids"), list) \
+            or not isinstance(ev.get("detail"), dict):
+        return None
+    calm = ev["kind"] in ("resume", "restart") or ev["kind"].endswith("_end")
+    return describe_event(ev), ev["step"], "INFO" if calm else "WARN"
 
 
 def package_versions() -> dict[str, str]:
@@ -201,6 +255,8 @@ class Recorder:
                                                media_type=rr.MediaType.MARKDOWN), static=True)
         self._static_series()
         self.buf: list[TickFrame] = []
+        self.leaders = LeaderLog()
+        self.faults_logged: set[tuple[Any, ...]] = set()  # each fault event is logged once
         self.inbox_drawn = np.zeros(n, dtype=bool)  # the last row sent has lines
         self.last_step = 0
         self.frames = 0
@@ -234,14 +290,28 @@ class Recorder:
 
     def event(self, text: str, step: int | None = None, level: str = "INFO") -> None:
         """One line in the `events` log at `step` (default: the latest step recorded).
-        Faults, elections and process changes all go through here."""
+        Faults (`fault`), changes of leader (`LeaderLog`) and process changes go through
+        here."""
         self._time(self.last_step if step is None else step)
         self.rec.log("events", self.rr.TextLog(text, level=level))
 
+    def fault(self, ev: dict[str, Any]) -> bool:
+        """Log a fault event at its step, once: the same event may come as a world status
+        and again in summary.json's `events`. False if `ev` is not a fault event."""
+        line = fault_line(ev)
+        if line is None:
+            return False
+        key = (ev["step"], ev["kind"], str(ev.get("fault")), str(ev["ids"]))
+        if key not in self.faults_logged:
+            self.faults_logged.add(key)
+            self.event(line[0], line[1], line[2])
+        return True
+
     def events_from_summary(self, summary: dict[str, Any]) -> None:
-        """Log summary.json's `events` list, if it has one ({"tick" or "step", ...})."""
+        """Log summary.json's `events` list, if it has one ({"tick" or "step", ...}); fault
+        events already logged as they happened are not logged again."""
         for ev in summary.get("events") or []:
-            if not isinstance(ev, dict):
+            if not isinstance(ev, dict) or self.fault(ev):
                 continue
             step = ev.get("tick", ev.get("step"))
             text = ev.get("text") or ", ".join(f"{k} {v}" for k, v in ev.items()
@@ -255,6 +325,9 @@ class Recorder:
         self.buf.append(frame)
         self.frames += 1
         self.last_step = max(self.last_step, frame.step)
+        change = self.leaders.update(frame)
+        if change is not None:
+            self.event(change[0], change[2], change[1])
         if len(self.buf) >= MAX_BUFFER_STEPS or \
                 time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
             self.flush()
