@@ -3,6 +3,8 @@
     launcher simulate --n N --steps S --seed K --out DIR [--route straight|uturn]
     launcher spawn ... [--kill-leader-at STEP] [--kill ID@STEP] [--drop P] [--latency D]
                        [--scenario FILE]          (faults: docs/faults.md)
+    launcher record --run ID --connect tcp/HOST:PORT --n N --out DIR
+    launcher view DIR
 
 Every subcommand has the shape main(argv) -> exit code; a bad option or value prints one
 line `launcher: error: ...` and exits 2.
@@ -19,6 +21,7 @@ from agents.route import ROUTE_NAMES
 from launcher.engine import RunConfig, run_inprocess
 from launcher.progress import Progress
 from world.faults import FaultError, FaultPlan, plan_from_options
+from world.recording import INBOXES_DEFAULT
 
 MAX_ROBOTS = 1000
 
@@ -44,6 +47,10 @@ def _positive_int(name: str, lo: int = 1, hi: int | None = None):  # type: ignor
     return parse
 
 
+def _inbox_ids(text: str) -> tuple[int, ...] | None:
+    return None if text == "all" else tuple(_ids(text))
+
+
 def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: int) -> None:
     p.add_argument("--n", type=_positive_int("--n", 1, MAX_ROBOTS), default=default_n,
                    help=f"number of robots, leader included (default {default_n})")
@@ -59,8 +66,17 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
                    help="bso: online BSO-OS gains (the paper); fixed: the best fixed set")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--record", action="store_true",
-                   help="also write a Rerun recording DIR/run.rrd (simulate only, for now)")
+
+
+def _add_record_options(p: argparse.ArgumentParser, skip: bool = True) -> None:
+    if skip:
+        p.add_argument("--no-record", action="store_true",
+                       help="skip the Rerun recording DIR/run.rrd (written by default; "
+                       "docs/recording.md)")
+    p.add_argument("--record-inboxes", type=_inbox_ids, default=INBOXES_DEFAULT,
+                   metavar="IDS|all", help="robots whose inbox lines the recording draws "
+                   f"(default {','.join(map(str, INBOXES_DEFAULT))}: the leader and robot 1; "
+                   "all: every robot, a much larger file)")
 
 
 # -- faults (docs/faults.md) ------------------------------------------------------------------
@@ -138,7 +154,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = _out_dir(args, "simulate")
     bar = Progress(args.steps, "simulate", enabled=False if args.quiet else None)
     summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"),
-                            record=args.record, plan=plan)
+                            record=not args.no_record, command_line=_command_line(),
+                            record_inboxes=args.record_inboxes, plan=plan)
     bar.close()
     conv = summary["convergence_step"]
     err = summary["mean_error_m"]
@@ -147,8 +164,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"min separation {'-' if sep is None else f'{sep:.3f}'} m, "
           f"valid V {summary['valid_v']}, "
           f"{summary['timing']['steps_per_s']:.0f} steps/s")
-    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
+    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{'' if args.no_record else ', run.rrd'})")
     return 0
+
+
+def _command_line() -> str:
+    from world.recording import command_line
+
+    return command_line()
 
 
 def _positive_float(name: str):  # type: ignore[no-untyped-def]
@@ -171,7 +195,9 @@ def cmd_spawn(args: argparse.Namespace) -> int:
     return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
                              route=args.route, behaviour=args.behaviour, tuning=args.tuning,
                              rate_hz=args.rate, quiet=args.quiet, noop=args.noop,
-                             zygote=not args.no_zygote, faults=plan))
+                             zygote=not args.no_zygote, record=not args.no_record,
+                             record_inboxes=args.record_inboxes,
+                             command_line=_command_line(), faults=plan))
 
 
 def _ids(text: str) -> list[int]:
@@ -206,11 +232,30 @@ def cmd_world(args: argparse.Namespace) -> int:
             "--ready-timeout", str(args.ready_timeout)]
     if args.rate is not None:
         argv += ["--rate", str(args.rate)]
+    if args.wait_recorder:
+        argv += ["--wait-recorder"]
     if plan:  # no launcher here: process faults act in the world only (docs/faults.md)
         out.mkdir(parents=True, exist_ok=True)
         (out / "faults.json").write_text(plan.to_json() + "\n")
         argv += ["--faults", str(out / "faults.json")]
     return node.main(argv)
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """The recorder alone, on a router, for a run spread over machines (docs/recording.md)."""
+    import json
+
+    from world import recorder
+
+    out = _out_dir(args, "world")
+    conf = {"mode": "distributed", "n_robots": args.n, "steps": args.steps, "seed": args.seed,
+            "route": args.route, "behaviour": args.behaviour, "tuning": args.tuning,
+            "run_id": args.run, "command_line": _command_line()}
+    inboxes = "all" if args.record_inboxes is None else ",".join(map(str, args.record_inboxes))
+    return recorder.main(["--run", args.run, *_bus_args(args), "--n", str(args.n), "--seed",
+                          str(args.seed), "--route", args.route, "--behaviour", args.behaviour,
+                          "--tuning", args.tuning, "--out", str(out / "run.rrd"),
+                          "--config-json", json.dumps(conf), "--inboxes", inboxes])
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
@@ -269,16 +314,40 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a run's recording in the Rerun viewer, or print the command without a display."""
+    import os
+    import shutil
+    import subprocess
+
+    path = args.dir / "run.rrd" if args.dir.is_dir() else args.dir
+    if not path.is_file():
+        sys.stderr.write(f"launcher: error: no recording at {path}\n")
+        return 2
+    rerun = shutil.which("rerun")
+    cmd = [rerun or "rerun", str(path)]
+    if rerun is None or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        why = "rerun is not on PATH" if rerun is None else "no display ($DISPLAY)"
+        print(f"{why}; open it with:\n  rerun {path}\nor in a browser (web viewer):\n"
+              f"  rerun --web-viewer {path}")
+        return 0
+    subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=True)
+    print(f"launcher: opened {path} in the Rerun viewer")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="launcher", description="bso-swarm: BSO-tuned V formation "
                            "of unicycle robots, in one process or one process per robot")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     sim = sub.add_parser("simulate", help="world and all robots in one process (deterministic)")
     _add_run_options(sim, default_n=11, default_steps=1000)
+    _add_record_options(sim)
     _add_fault_options(sim)
     sim.set_defaults(func=cmd_simulate)
     sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
     _add_run_options(sp, default_n=21, default_steps=600)
+    _add_record_options(sp)
     _add_fault_options(sp)
     sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
                     help="real-time mode: ticks per second on the wall clock (default: "
@@ -295,7 +364,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bus_options(wo)
     wo.add_argument("--rate", type=_positive_float("--rate"), default=None)
     wo.add_argument("--ready-timeout", type=_positive_float("--ready-timeout"), default=60.0)
+    wo.add_argument("--wait-recorder", action="store_true",
+                    help="start ticking only once `launcher record` is on the bus")
     wo.set_defaults(func=cmd_world)
+    rc = sub.add_parser("record", help="the recorder alone, connected to a router: writes "
+                        "DIR/run.rrd of a `launcher world` run")
+    _add_run_options(rc, default_n=21, default_steps=600)
+    _add_record_options(rc, skip=False)
+    _add_bus_options(rc)
+    rc.set_defaults(func=cmd_record)
     ro = sub.add_parser("robots", help="a group of robot processes, connected to a router")
     ro.add_argument("--ids", type=_ids, required=True, help="robot ids, e.g. 0-10,12")
     ro.add_argument("--seed", type=_positive_int("--seed", 0), default=1)
@@ -318,6 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
     rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
     rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
     rt.set_defaults(func=cmd_router)
+    vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")
+    vw.add_argument("dir", type=Path, help="a run's output folder, or an .rrd file")
+    vw.set_defaults(func=cmd_view)
     return parser
 
 

@@ -79,9 +79,11 @@ def _run_one(name: str, seed: int, out: str, engine: str) -> dict[str, Any]:
     path.mkdir(parents=True, exist_ok=True)
     scen = path / "scenario.toml"
     scen.write_text(to_toml(sc.plan))
+    # no recording: the suite's two engines do the same work (run_inprocess records nothing)
     subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(N_ROBOTS),
                     "--steps", str(STEPS), "--seed", str(seed), "--out", str(path), "--quiet",
-                    "--scenario", str(scen)], check=False, capture_output=True, timeout=900)
+                    "--no-record", "--scenario", str(scen)], check=False, capture_output=True,
+                   timeout=900)
     return json.loads((path / "summary.json").read_text())  # type: ignore[no-any-return]
 
 

@@ -25,8 +25,10 @@ from typing import Any
 
 from launcher.progress import Progress
 from world.faults import FaultPlan
+from world.recording import INBOXES_DEFAULT
 
 STOP_GRACE_S = 5.0
+RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
 
 
 class ForkedProc:
@@ -143,7 +145,7 @@ ALLOWED = {
 
 @dataclass
 class Child:
-    role: str  # "world" or "robot"
+    role: str  # "world", "robot", "recorder" or "badactor" (faults)
     rid: int | None
     proc: Any  # subprocess.Popen, or ForkedProc for robots forked by the zygote
     stopped_by_us: bool = False
@@ -186,6 +188,9 @@ class SpawnConfig:
     zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
     noop: bool = False  # robots that do no work (the benchmark's messaging ceiling)
     extra_env: dict[str, str] = field(default_factory=dict)
+    record: bool = True  # the recorder process writes out/run.rrd (docs/recording.md)
+    record_inboxes: tuple[int, ...] | None = INBOXES_DEFAULT  # inbox lines (None: every robot)
+    command_line: str = ""
     faults: FaultPlan = field(default_factory=FaultPlan)  # checked against n and steps
 
 
@@ -198,6 +203,7 @@ class Supervisor:
         self.status: queue.SimpleQueue[dict[str, Any]] = queue.SimpleQueue()
         self.unexpected: list[str] = []
         self.startup_s: float | None = None  # launch -> every robot process up
+        self.recorder: Child | None = None
         self.faultctl: Any = None  # faults: launcher.faultctl.FaultControl for a fault plan
         self.robot_args: dict[int, list[str]] = {}
 
@@ -211,10 +217,11 @@ class Supervisor:
         return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
                 "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning]
 
-    def _start(self, role: str, rid: int | None, argv: list[str],
+    def _start(self, role: str, rid: int | None, argv: list[str], stdin: int | None = None,
                pass_fds: tuple[int, ...] = ()) -> Child:
         env = {**os.environ, **self.cfg.extra_env, "PYTHONUNBUFFERED": "1"}
-        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env, stdin=subprocess.DEVNULL,
+        proc = subprocess.Popen([sys.executable, "-m", *argv], env=env,
+                                stdin=subprocess.DEVNULL if stdin is None else stdin,
                                 pass_fds=pass_fds)
         ch = Child(role, rid, proc)
         self.children.append(ch)
@@ -226,6 +233,8 @@ class Supervisor:
                  str(c.steps), "--out", str(c.out), "--parent-pid", str(os.getpid())]
         if c.rate_hz is not None:
             world += ["--rate", str(c.rate_hz)]
+        if c.record:
+            world += ["--wait-recorder"]
         # faults: the plan goes to the world, its actions come back over a private pipe
         fds: tuple[int, ...] = ()
         if c.faults:
@@ -234,7 +243,7 @@ class Supervisor:
             self.faultctl = FaultControl(self, c.faults, c.out)
             extra, fds = self.faultctl.world_args()
             world += extra
-        self._start("world", None, world, fds)
+        self._start("world", None, world, pass_fds=fds)
         if self.faultctl is not None:
             self.faultctl.world_started()
             env = {**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"}
@@ -244,19 +253,22 @@ class Supervisor:
             if bad is not None:
                 self.children.append(Child("badactor", None, bad))
         # end faults
+        if c.record:
+            self._start_recorder(endpoint)
         robot_args = {i: ["--id", str(i), *self._common_args(endpoint),
                           *(["--noop"] if c.noop else [])] for i in range(c.n)}
         self.robot_args = robot_args
         if not c.zygote:
             for i, argv in robot_args.items():
                 self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
-            return
-        self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
-        for i, argv in robot_args.items():
-            self.zygote.spawn(i, argv)
-        keep = c.faults.has("restart")
-        for i, fp in sorted(self.zygote.collect(c.n, keep_open=keep).items()):
-            self.children.append(Child("robot", i, fp))
+        else:
+            self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
+            for i, argv in robot_args.items():
+                self.zygote.spawn(i, argv)
+            keep = c.faults.has("restart")  # faults: restarted robots fork from it mid-run
+            for i, fp in sorted(self.zygote.collect(c.n, keep_open=keep).items()):
+                self.children.append(Child("robot", i, fp))
+        self.record_event(self._started_line())
 
     def start_robot(self, rid: int, extra: list[str]) -> Child:
         """One more robot process mid-run (faults: a restart), like the first ones."""
@@ -276,26 +288,110 @@ class Supervisor:
     def check_children(self) -> None:
         for ch in list(self.children):
             rc = ch.proc.poll()
-            if rc is not None and rc != 0 and not ch.stopped_by_us and ch.role == "robot" \
-                    and ch.fault is None:
-                msg = f"robot {ch.rid} (pid {ch.proc.pid}) ended with {rc}"
+            # the world's end is judged by its exit code; the bad actor is no one's concern;
+            # a robot killed by a planned crash (faults) did what the plan said
+            if rc is not None and rc != 0 and not ch.stopped_by_us \
+                    and ch.role in ("robot", "recorder") and ch.fault is None:
+                who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
+                msg = f"{who} (pid {ch.proc.pid}) ended with {rc}"
                 if msg not in self.unexpected:
                     self.unexpected.append(msg)
                     print(f"launcher: {msg}", file=sys.stderr)
+                    self.record_event(f"launcher: {msg}", "WARN")
+
+    # --- recording (docs/recording.md): the recorder process and its event channel ---
+
+    def _start_recorder(self, endpoint: str) -> None:
+        c = self.cfg
+        conf = {"mode": "distributed", "n_robots": c.n, "steps": c.steps, "seed": c.seed,
+                "route": c.route, "behaviour": c.behaviour, "tuning": c.tuning,
+                "clock": "lockstep" if c.rate_hz is None else f"realtime {c.rate_hz} Hz",
+                "zygote": c.zygote, "noop": c.noop, "run_id": self.run_id,
+                "command_line": c.command_line or "(library)",
+                "recorded_inboxes": "all" if c.record_inboxes is None
+                else list(c.record_inboxes)}
+        if c.faults:
+            conf["faults"] = json.loads(c.faults.to_json())
+        inboxes = "all" if c.record_inboxes is None else ",".join(map(str, c.record_inboxes))
+        self.recorder = self._start("recorder", None, [
+            "world.recorder", *self._common_args(endpoint), "--n", str(c.n), "--out",
+            str(c.out / "run.rrd"), "--config-json", json.dumps(conf), "--inboxes", inboxes,
+            "--control-stdin", "--parent-pid", str(os.getpid())], stdin=subprocess.PIPE)
+
+    def record_event(self, text: str, level: str = "INFO") -> None:
+        """One line in the recording's event log (faults and elections can use it too)."""
+        self._to_recorder({"event": text, "level": level})
+
+    def _to_recorder(self, msg: dict[str, Any]) -> None:
+        rec = self.recorder
+        if rec is None or rec.proc.poll() is not None or rec.proc.stdin.closed:
+            return
+        try:
+            rec.proc.stdin.write((json.dumps(msg, default=str) + "\n").encode())
+            rec.proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            pass
+
+    def _started_line(self) -> str:
+        parts = [f"{ch.role}{'' if ch.rid is None else ' ' + str(ch.rid)} pid {ch.proc.pid}"
+                 for ch in self.children if ch.role != "robot"]
+        pids = [ch.proc.pid for ch in self.children if ch.role == "robot"]
+        zyg = getattr(self, "zygote", None)
+        if zyg is not None:
+            parts.append(f"zygote pid {zyg.proc.pid}")
+        return (f"launcher: started {', '.join(parts)}, {len(pids)} robot processes (pids "
+                f"{min(pids, default=0)}-{max(pids, default=0)})")
+
+    def end_recording(self, summary: dict[str, Any]) -> None:
+        """Hand the recorder the summary, let it write its last frames and footer."""
+        rec = self.recorder
+        if rec is None:
+            return
+        exits = [ch.describe() for ch in self.children if ch.role != "recorder"]
+        odd = [d for d in exits if d.get("exit_code") != 0]
+        self.record_event(f"launcher: {len(exits) - len(odd)} of {len(exits)} processes "
+                          "exited 0" + "".join(f"; {d['role']} {d.get('id', '')} pid "
+                                               f"{d['pid']}: {d.get('signal', d.get('exit_code'))}"
+                                               + (f" (planned {d['fault']})" if "fault" in d
+                                                  else "")
+                                               for d in odd),
+                          "INFO" if all("fault" in d for d in odd) else "WARN")
+        self._to_recorder({"end": summary})
+        try:
+            rec.proc.stdin.close()
+        except OSError:
+            pass
+        rec.stopped_by_us = True
+        try:
+            rec.proc.wait(timeout=RECORDER_END_S)
+        except subprocess.TimeoutExpired:
+            rec.proc.send_signal(signal.SIGTERM)
+            try:
+                rec.proc.wait(timeout=STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                rec.proc.kill()
+                rec.proc.wait()
+
+    # --- end of recording ---
 
     def stop_all(self) -> None:
-        """Polite first (SIGTERM), then SIGKILL after the grace period: only our children."""
+        """Polite first (SIGTERM), then SIGKILL after the grace period: only our children.
+        The recorder is not stopped here: it ends with `end_recording`, after the others."""
         if self.faultctl is not None:
             self.faultctl.before_stop()
         zyg = getattr(self, "zygote", None)
         if zyg is not None:
             zyg.close()
         for ch in self.children:
+            if ch.role == "recorder":
+                continue
             if ch.proc.poll() is None:
                 ch.stopped_by_us = True
                 ch.proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
         for ch in self.children:
+            if ch.role == "recorder":
+                continue
             try:
                 ch.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -408,6 +504,9 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     summary["startup_s"] = sup.startup_s
     if sup.faultctl is not None:
         summary.update(sup.faultctl.summary())
+    if sup.recorder is not None:  # after the fault actions: the recorder gets it all
+        sup.end_recording(summary)
+        summary["processes"] = [ch.describe() for ch in sup.children]
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         return 130
@@ -416,7 +515,7 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
               file=sys.stderr)
         return 1
     if sup.unexpected:
-        print(f"launcher: {len(sup.unexpected)} robot process(es) died during the run; "
+        print(f"launcher: {len(sup.unexpected)} process(es) died during the run; "
               f"summary in {path}", file=sys.stderr)
         return 1
     err = summary.get("mean_error_m")
@@ -425,5 +524,6 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
           f"{summary.get('convergence_step')}, min separation "
           f"{'-' if sep is None else f'{sep:.3f}'} m, valid V "
           f"{summary.get('valid_v')}, {summary['timing']['steps_per_s']:.0f} ticks/s")
-    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv)")
+    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{', run.rrd' if cfg.record else ''})")
     return 0

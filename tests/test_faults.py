@@ -18,7 +18,7 @@ from bus import router, start, stop
 from launcher import cli
 from launcher.engine import RunConfig, run_inprocess
 from wire import keys
-from wire.messages import decode_inbox
+from wire.messages import decode_inbox, decode_truth
 from world.faultmetrics import LeaderTrace, components, fault_metrics, recovery_step, settled
 from world.faults import (
     KINDS,
@@ -209,9 +209,11 @@ def test_inprocess_crash_leaves_a_silent_still_body(tmp_path: Path) -> None:
 
 
 # -- real processes -----------------------------------------------------------------------------
-def spawn(tmp: Path, *args: str, timeout: float = 180) -> tuple[int, dict[str, Any], str]:
+def spawn(tmp: Path, *args: str, timeout: float = 180, record: bool = False
+          ) -> tuple[int, dict[str, Any], str]:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out", str(tmp),
-                        "--quiet", *args], capture_output=True, text=True, timeout=timeout)
+                        "--quiet", *([] if record else ["--no-record"]), *args],
+                       capture_output=True, text=True, timeout=timeout)
     return p.returncode, json.loads((tmp / "summary.json").read_text()), p.stderr
 
 
@@ -287,9 +289,10 @@ def test_lossy_or_late_links_still_converge(tmp_path: Path, args: list[str], kin
 
 
 def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
-    """Every fault kind in one lockstep run: the same trajectories as in one process."""
+    """Every fault kind in one lockstep run: the same trajectories as in one process; and
+    recorded: each fault once at its step, who leads, the processes (restart included)."""
     rc, s, err = spawn(tmp_path, "--n", "11", "--steps", "1000", "--seed", "3", "--scenario",
-                       str(EXAMPLE))
+                       str(EXAMPLE), record=True)
     assert rc == 0, err
     ref = run_inprocess(RunConfig(11, 1000, 3), None, plan=load_scenario(EXAMPLE))
     assert s["final_poses"] == ref["final_poses"]
@@ -304,6 +307,17 @@ def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
     old7, new7 = robot_procs(s, 7)
     assert old7["signal"] == "SIGKILL" and new7["restart"] and new7["exit_code"] == 0
     assert s["messages"]["invalid"] == 10  # the malformed burst on robot 3's outbox key
+    from test_recording import events, leader_changes
+
+    from world.faults import describe_event
+
+    ev = events(tmp_path / "run.rrd")
+    faults = [(k, e) for k, e in ev if e.startswith("fault ")]
+    assert sorted(faults) == sorted((e["step"], describe_event(e)) for e in s["events"])
+    assert leader_changes(ev) == s["leaders_over_time"]
+    (rec,) = [p for p in s["processes"] if p["role"] == "recorder"]
+    assert rec["exit_code"] == 0 and len(s["processes"]) == 1 + 1 + 1 + 12  # + bad actor
+    assert any(f"robot 7 pid {old7['pid']}: SIGKILL (planned crash)" in e for _, e in ev)
 
 
 def test_paused_and_restarted_robots_rejoin(tmp_path: Path) -> None:
@@ -335,6 +349,8 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
                     'until = 700\n')
     group = {i: 0 if i < 3 else 1 for i in range(n)}
     cross = {"during": 0, "outside": 0}
+    heard: dict[tuple[int, int], list[int]] = {}  # (tick, robot) -> broadcasts its inbox had
+    truth: dict[int, list[list[int]]] = {}  # tick -> world/tick `det` (the recording's lines)
     lock = threading.Lock()
     with router() as (sess, ep):
         def on_in(sample: Any) -> None:
@@ -342,8 +358,15 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
             c = sum(group[j] != group[msg["to"]] for j, _ in msg["bc"])
             with lock:
                 cross["during" if 500 <= msg["tick"] < 700 else "outside"] += c
+                heard[(msg["tick"], msg["to"])] = [j for j, _ in msg["bc"]]
 
-        sub = sess.declare_subscriber(keys.all_robot_in(run), on_in)
+        def on_tick(sample: Any) -> None:
+            t = decode_truth(sample.payload.to_bytes(), n)
+            with lock:
+                truth[t["tick"]] = t["det"]
+
+        subs = [sess.declare_subscriber(keys.all_robot_in(run), on_in),
+                sess.declare_subscriber(keys.world_tick(run), on_tick)]
         world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
                       "--steps", str(steps), "--seed", "3", "--out", str(tmp_path / "o"),
                       "--quiet", "--scenario", str(scen))
@@ -354,8 +377,11 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
             assert robots.wait(timeout=30) == 0
         finally:
             stop([world, robots])
-            sub.undeclare()
+            for sub in subs:
+                sub.undeclare()
     assert cross["during"] == 0 and cross["outside"] > 100
+    assert len(truth) == steps and all(  # what each robot heard is what the recording shows
+        truth[k][i] == heard.get((k, i), []) for k in range(steps) for i in range(n))
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["links"]["partitioned"] > 0
     assert [e["kind"] for e in s["events"]] == ["partition", "heal"]

@@ -51,6 +51,9 @@ class World:
         self.tick = 0
         self.links: Any = None  # a world.faults.LinkModel: drops, delays, partitions
         self.sent: dict[int, dict[int, dict[str, Any]]] = {}  # with links: tick -> broadcasts
+        # for the recording: per robot, the ids whose broadcast its last inbox carried (what
+        # it heard, after drops and partitions); [] for a robot not served
+        self.inbox_ids: list[list[int]] = [[] for _ in self.ids]
 
     @property
     def t_s(self) -> float:
@@ -63,6 +66,7 @@ class World:
         """Tick k's encoded inbox for each id in `to` (default: every robot): its detections
         and the broadcasts of exactly the robots it senses, each broadcast encoded once."""
         dets = self.detections()
+        self.inbox_ids = [[] for _ in self.ids]
         if self.links is not None:
             return self._inbox_bytes_links(dets, self.ids if to is None else to)
         bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
@@ -70,6 +74,7 @@ class World:
         for i in self.ids if to is None else to:
             det = [[j, r, b] for j, r, b in dets[i]]
             ids = [j for j, _, _ in dets[i] if j in bc_bytes]
+            self.inbox_ids[i] = ids
             out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
                                   det, ids, bc_bytes)
         return out
@@ -92,6 +97,7 @@ class World:
                     enc[(s, j)] = encode(self.sent[s][j])
                 ids.append(j)
                 per[j] = enc[(s, j)]
+            self.inbox_ids[i] = ids
             out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
                                   det, ids, per)
         return out
