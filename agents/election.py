@@ -122,10 +122,10 @@ class LeaderView:
             self.alone_since = tick
         heard: dict[Claim, list[tuple[int, int, Seen]]] = {}
         for s in neighbours:
-            c = claim_of(s)
-            if c is None:
+            got = claim_of(s)
+            if got is None:
                 continue
-            claim, stamp, hops = c
+            claim, stamp, hops = got
             if claim[1] == self.my_id:
                 continue  # my own claim relayed back: live only while I lead, and I know
             heard.setdefault(claim, []).append((stamp, hops, s))
@@ -136,7 +136,7 @@ class LeaderView:
         self._forget(tick)
         # live: grew lately, heard this tick or not (a lost message is not a lost leader)
         live = [c for c, (_, grew) in self.seen.items() if tick - grew <= self.timeout_ticks]
-        best = None
+        best: Claim | None = None
         for c in live:
             if best is None or better(c, best):
                 best = c

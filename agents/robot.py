@@ -286,13 +286,11 @@ class Robot:
             ref = formation.flock_reference(seen, heading)
             e = None if ref is None else (ref[0], ref[1], wrap_scalar(ref[2] - heading))
             return self._track(e, None if ref is None else ref[2], heading, new_target=False)
-        lh = self.leader_heading
-        lost = lh is None  # leader lost (an election runs) or never heard of
-        if lost:
-            lh = self.last_known_lh
-            if lh is None:
-                self.target, self.target_dist = None, math.inf
-                return self._untracked(None, heading, seen)
+        lost = self.leader_heading is None  # leader lost (an election runs) or never heard of
+        lh = self.last_known_lh if lost else self.leader_heading
+        if lh is None:
+            self.target, self.target_dist = None, math.inf
+            return self._untracked(None, heading, seen)
         tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
