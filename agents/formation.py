@@ -29,8 +29,6 @@ KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ah
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
 JOIN_BEYOND_M = 2.0  # a joining robot aims this far beyond its wing's tail ...
 JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
-LANE_PULL_M = 1.0  # a robot farther down its wing than the join point waits in a lane beside
-# the wing's future line, this much nearer the tail than it is: a queue, not a crowd
 WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
 WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
@@ -163,24 +161,11 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
             continue
         ox, oy = offset(s, own_heading)
         tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)
-    mine = -(leader_offset[0] * ux + leader_offset[1] * uy)  # my own distance along the wing
-    reach = max(tail + JOIN_BEYOND_M, mine - LANE_PULL_M)
+    reach = tail + JOIN_BEYOND_M
     out = wd - side * math.pi / 2.0  # perpendicular to the wing, away from the V's inside
     jx = leader_offset[0] + reach * ux + JOIN_OUTSIDE_M * math.cos(out)
     jy = leader_offset[1] + reach * uy + JOIN_OUTSIDE_M * math.sin(out)
     return _around_leader(leader_offset, leader_heading, side, (jx, jy))
-
-
-def outward_only(push: tuple[float, float], leader_heading: float,
-                 side: int) -> tuple[float, float]:
-    """A waiting robot's push, without its part towards its wing's line: waiting robots
-    spread along their lane and outwards, never into the line the wing grows along."""
-    out = wing_direction(leader_heading, side) - side * math.pi / 2.0
-    ox, oy = math.cos(out), math.sin(out)
-    inward = push[0] * ox + push[1] * oy
-    if inward >= 0.0:
-        return push
-    return (push[0] - inward * ox, push[1] - inward * oy)
 
 
 def waiting_repulsion(neighbours: list[Seen], own_heading: float) -> tuple[float, float]:

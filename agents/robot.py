@@ -387,8 +387,7 @@ class Robot:
             return (0.0, 0.0)
         px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
                                       seen or [])
-        rx, ry = formation.outward_only(formation.waiting_repulsion(seen or [], heading),
-                                        leader_heading, self.side)
+        rx, ry = formation.waiting_repulsion(seen or [], heading)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
