@@ -39,7 +39,7 @@ FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
 LEADER_TIMEOUT_TICKS = 20  # leader stamp not growing for 2 s: the leader heading is stale
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
-TUNINGS = ("bso", "fixed")
+TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baselines (agents.pso)
 
 
 def robot_rng(seed: int, robot_id: int) -> np.random.Generator:
@@ -130,8 +130,8 @@ class Robot:
         self.target: int | None = None
         self.target_dist = math.inf
         self.pid = IncrementalPid(cfg.v_max_mps, cfg.w_max_rps)
-        self.tuner = (OnlineTuner(cfg.tuner, self.rng, cfg.dt_s, cfg.v_max_mps, cfg.w_max_rps)
-                      if cfg.tuning == "bso" else None)
+        self.tuner = (OnlineTuner(cfg.tuner, self.rng, cfg.dt_s, cfg.v_max_mps, cfg.w_max_rps,
+                                  cfg.tuning) if cfg.tuning != "fixed" else None)
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
         self.gains: np.ndarray | None = None

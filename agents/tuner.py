@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.bso import BsoConfig, BsoOs
+from agents.pso import Pso, PsoConfig, RandomSearch
 
 # Gain bounds [kp, ki, kd] for x, y, theta; ki and kd are per control step (incremental form).
 # Wide enough that the tuner's choices (docs/comparison.md) sit inside, not on, the bounds.
@@ -138,14 +139,32 @@ def rollout_cost(
     return cost + (velocity_weight / horizon) * vel_err if velocity_weight else cost
 
 
+OPTIMIZERS = ("bso", "pso", "random")  # the paper's, and two baselines (agents.pso)
+
+
+def make_optimizer(cfg: TunerConfig, method: str,
+                   rng: np.random.Generator) -> BsoOs | Pso | RandomSearch:
+    """The online optimizer over normalised gains; the baselines get BSO-OS's population
+    and step scale, so the tuner gives each the same evaluation budget."""
+    lo, hi = np.zeros(9), np.ones(9)
+    if method == "bso":
+        return BsoOs(cfg.bso_config(), lo, hi, rng)
+    if method == "pso":
+        return Pso(PsoConfig(population=cfg.population, v_max_frac=cfg.step_scale), lo, hi, rng)
+    if method == "random":
+        return RandomSearch(cfg.population, lo, hi, rng)
+    raise ValueError(f"unknown optimizer {method!r}; choose one of {', '.join(OPTIMIZERS)}")
+
+
 class OnlineTuner:
-    """BSO-OS over normalised gains, scored by `rollout_cost` on the robot's current state."""
+    """BSO-OS (or a baseline optimizer, `method`) over normalised gains, scored by
+    `rollout_cost` on the robot's current state."""
 
     def __init__(self, cfg: TunerConfig, rng: np.random.Generator, dt_s: float,
-                 v_max: float, w_max: float) -> None:
+                 v_max: float, w_max: float, method: str = "bso") -> None:
         self.cfg = cfg
         self.dt_s, self.v_max, self.w_max = dt_s, v_max, w_max
-        self.bso = BsoOs(cfg.bso_config(), np.zeros(9), np.ones(9), rng)
+        self.bso = make_optimizer(cfg, method, rng)  # named for the paper's optimizer
         self.started = False
         self.calls = 0
         self.applied: np.ndarray | None = None  # normalised gains in use

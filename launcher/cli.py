@@ -1,6 +1,7 @@
 """`launcher`: the command line of bso-swarm.
 
     launcher simulate --n N --steps S --seed K --out DIR [--route straight|uturn]
+    launcher experiment formation|uturn|scalability|baselines [--out DIR] [--runs R] ...
 
 Every subcommand has the shape main(argv) -> exit code; a bad option or value prints one
 line `launcher: error: ...` and exits 2.
@@ -54,7 +55,8 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    help="leader route (default straight: 20 m along +y)")
     p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
-                   help="bso: online BSO-OS gains (the paper); fixed: the best fixed set")
+                   help="bso: online BSO-OS gains (the paper); fixed: a fixed set; pso, random: "
+                   "baseline online tuners")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--record", action="store_true",
                    help="also write a Rerun recording DIR/run.rrd (simulate only, for now)")
@@ -198,6 +200,60 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
 
 
+# -- launcher experiment (launcher/experiments.py) -------------------------------------------
+def _sizes(text: str) -> tuple[int, ...]:
+    """'5,11,21' -> (5, 11, 21); each N in [2, MAX_ROBOTS] (a leader and a follower)."""
+    try:
+        sizes = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sizes must look like 5,11,21, got {text!r}") from None
+    if not sizes or any(not 2 <= n <= MAX_ROBOTS for n in sizes):
+        raise argparse.ArgumentTypeError(f"--sizes must be in [2, {MAX_ROBOTS}], got {text!r}")
+    return tuple(dict.fromkeys(sizes))
+
+
+def _add_experiment(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    from launcher.experiments import ENGINES, EXPERIMENTS
+
+    ex = sub.add_parser("experiment", help="reproduce a result of the paper or a baseline "
+                        "(docs/results.md): runs, CSV, PNG figures, markdown table")
+    ex.add_argument("name", choices=EXPERIMENTS)
+    ex.add_argument("--out", type=Path, default=None,
+                    help="output folder (default runs/experiment-<name>)")
+    ex.add_argument("--runs", type=_positive_int("--runs", 1, 1000), default=None,
+                    help="seeds 1..R per case (default 10; baselines 5)")
+    ex.add_argument("--sizes", type=_sizes, default=None,
+                    help="robot counts N, e.g. 5,11 (default: the paper's for the experiment)")
+    ex.add_argument("--jobs", type=_positive_int("--jobs", 1, 256), default=None,
+                    help="runs at once (default: CPU count in-process, 1 distributed)")
+    ex.add_argument("--engine", choices=ENGINES, default="inprocess")
+    ex.add_argument("--steps", type=_positive_int("--steps", 1), default=None,
+                    help="steps of every run (default: grows with N, see steps_for)")
+    ex.add_argument("--quiet", action="store_true", help="no progress bar")
+    ex.set_defaults(func=cmd_experiment)
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    import os
+
+    from launcher.experiments import DEFAULT_RUNS, DEFAULT_SIZES, ExperimentConfig, run_experiment
+
+    if args.name == "baselines" and args.engine == "distributed":
+        sys.stderr.write("launcher: error: baselines runs in-process only (fixed gain sets "
+                         "are not passed to robot processes)\n")
+        return 2
+    jobs = args.jobs or ((os.cpu_count() or 1) if args.engine == "inprocess" else 1)
+    runs = args.runs or DEFAULT_RUNS[args.name]
+    sizes = args.sizes or DEFAULT_SIZES[args.name]
+    out = args.out or Path("runs") / f"experiment-{args.name}"
+    cmd = (f"launcher experiment {args.name} --runs {runs} --sizes {','.join(map(str, sizes))} "
+           f"--jobs {jobs} --engine {args.engine}"
+           + (f" --steps {args.steps}" if args.steps else "") + f" --out {out}")
+    return run_experiment(ExperimentConfig(
+        name=args.name, out=out, runs=runs, sizes=sizes, jobs=jobs, engine=args.engine,
+        steps=args.steps, quiet=args.quiet, command=cmd))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="launcher", description="bso-swarm: BSO-tuned V formation "
                            "of unicycle robots, in one process or one process per robot")
@@ -233,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
     rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
     rt.set_defaults(func=cmd_router)
+    _add_experiment(sub)
     return parser
 
 

@@ -1,0 +1,382 @@
+"""The paper's experiments and the baselines, one command each (docs/results.md).
+
+    launcher experiment formation|uturn|scalability|baselines [--out DIR] [--runs R]
+        [--sizes 5,11] [--jobs J] [--engine inprocess|distributed] [--steps S]
+
+An experiment is a list of `RunSpec`s (one run each: size, seed, route, controller), run in
+a process pool (in-process engine) or one `launcher spawn` subprocess at a time per job
+(distributed engine), then summarised into DIR: `runs.csv` (one row per run), `table.csv`
+and `results.md` (the aggregated table), `series.csv` (each run's swarm-mean error every
+`SERIES_EVERY_STEPS`), PNG figures (launcher.plots) and, for the runs the figures draw in
+detail, their full outputs under `DIR/runs/` (docs/outputs.md).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.robot import NAIVE_FIXED_GAINS, make_config
+from launcher.progress import Progress
+
+EXPERIMENTS = ("formation", "uturn", "scalability", "baselines")
+ENGINES = ("inprocess", "distributed")
+DT_S = 0.1  # control step of every run (world.kinematics.DT_S)
+PAPER_SIZES = (5, 7, 9, 11, 13, 15, 17, 19, 21, 31, 41, 51)  # section V.D
+DEFAULT_SIZES = {"formation": (11,), "uturn": (11,), "scalability": PAPER_SIZES,
+                 "baselines": (11, 21)}
+DEFAULT_RUNS = {"formation": 10, "uturn": 10, "scalability": 10, "baselines": 5}
+SERIES_EVERY_STEPS = 10  # series.csv keeps one sample per second of simulated time
+CONVERGED_M = 0.1  # world.metrics.CONVERGED_ERROR_M: "formed" for the transient metrics
+
+# The best fixed gain set found offline by scripts/compare_tuning.py (BSO-OS over whole
+# N = 11 straight runs, seeds 101-102, search fitness 0.0087 m; docs/comparison.json). It is
+# not agents.robot.DEFAULT_FIXED_GAINS, the hand-found set the search started from.
+BEST_FIXED_GAINS = (1.444, 0.152, 0.308, 2.835, 0.141, 3.596, 1.733, 0.059, 3.449)
+
+# controller name -> (RobotConfig.tuning, fixed gains or None)
+CONTROLLERS: dict[str, tuple[str, tuple[float, ...] | None]] = {
+    "bso": ("bso", None),  # the paper: BSO-OS online
+    "pso": ("pso", None),  # another online tuner, same evaluation budget (agents.pso)
+    "random": ("random", None),  # uniform random search, same budget: the null tuner
+    "best-fixed": ("fixed", BEST_FIXED_GAINS),
+    "naive-fixed": ("fixed", NAIVE_FIXED_GAINS),  # a plain P controller, gains 0.5
+}
+CONTROLLER_LABELS = {"bso": "BSO-OS online (paper)", "pso": "PSO online",
+                     "random": "random search online", "best-fixed": "best fixed set",
+                     "naive-fixed": "naive fixed set"}
+
+
+def steps_for(n: int, route: str) -> int:
+    """Steps per run, growing with N so runs can converge (measured convergence, straight
+    route, seed 1: N = 11 at step 472, 21 at 473-718, 31 at 546, 41 at 2585). The straight
+    route takes ~85 s (850 steps); the U-turn ~170 s and converges again after the turn."""
+    if route == "uturn":
+        return 2500 if n <= 21 else 3500
+    if n <= 11:
+        return 1000
+    if n <= 21:
+        return 1500
+    if n <= 31:
+        return 2000
+    return 3000
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A row family of the baselines table. `faults` is reserved for the robots-added-or-
+    removed scenarios (a scenario file for the in-process engine, not there yet)."""
+
+    name: str
+    route: str
+    faults: str | None = None
+
+
+BASELINE_SCENARIOS = (Scenario("straight", "straight"),
+                      Scenario("U-turn (route turns under the swarm)", "uturn"))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    experiment: str
+    scenario: str
+    n: int
+    steps: int
+    seed: int
+    route: str = "straight"
+    controller: str = "bso"
+    engine: str = "inprocess"
+    keep: bool = False  # keep the run's full outputs (DIR/runs/<tag>) for the figures
+
+    @property
+    def tag(self) -> str:
+        return f"{self.route}-{self.controller}-n{self.n}-s{self.seed}"
+
+    @property
+    def cost(self) -> int:
+        return self.n * self.steps
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    name: str
+    out: Path
+    runs: int
+    sizes: tuple[int, ...]
+    jobs: int
+    engine: str = "inprocess"
+    steps: int | None = None  # override steps_for
+    quiet: bool = False
+    command: str = ""  # the command line, for results.md
+
+
+def plan(cfg: ExperimentConfig) -> list[RunSpec]:
+    """Every run of the experiment; the first seed of the figure cases keeps its outputs."""
+    seeds = range(1, cfg.runs + 1)
+
+    def steps(n: int, route: str) -> int:
+        return cfg.steps or steps_for(n, route)
+
+    def spec(scenario: str, n: int, seed: int, route: str, ctrl: str, keep: bool) -> RunSpec:
+        return RunSpec(cfg.name, scenario, n, steps(n, route), seed, route, ctrl, cfg.engine,
+                       keep)
+
+    if cfg.name in ("formation", "uturn"):
+        route = "straight" if cfg.name == "formation" else "uturn"
+        return [spec(route, n, s, route, "bso", s == 1 and n == cfg.sizes[0])
+                for n in cfg.sizes for s in seeds]
+    if cfg.name == "scalability":
+        big = max(cfg.sizes)
+        return [spec("straight", n, s, "straight", "bso", s == 1 and n == big)
+                for n in cfg.sizes for s in seeds]
+    out = []
+    for sc in BASELINE_SCENARIOS:
+        for n in cfg.sizes:
+            for ctrl in CONTROLLERS:
+                out += [spec(sc.name, n, s, sc.route, ctrl, False) for s in seeds]
+    return out
+
+
+# -- one run ---------------------------------------------------------------------------------
+def _transients(strict: list[float]) -> dict[str, float | int | None]:
+    """How the swarm-mean error behaves once the swarm first formed (every follower tracking,
+    mean below CONVERGED_M): that step, the worst error after it (a turn or a disturbance
+    shows here; NaN steps, someone untracked, are skipped) and the mean after it."""
+    arr = np.asarray(strict, dtype=float)
+    ok = np.flatnonzero(arr < CONVERGED_M)
+    if ok.size == 0:
+        return {"first_formed_step": None, "peak_after_formed_m": None,
+                "mean_after_formed_m": None}
+    tail = arr[ok[0]:]
+    tail = tail[np.isfinite(tail)]
+    return {"first_formed_step": int(ok[0]), "peak_after_formed_m": float(np.max(tail)),
+            "mean_after_formed_m": float(np.mean(tail))}
+
+
+def _row(spec: RunSpec, run_dir: Path, wall_s: float, kept: bool) -> dict[str, Any]:
+    """The run's results from its summary.json and swarm.csv (docs/outputs.md)."""
+    s = json.loads((run_dir / "summary.json").read_text())
+    tracked, strict = [], []
+    with open(run_dir / "swarm.csv") as f:
+        for r in csv.DictReader(f):
+            e = float(r["mean_err"])
+            tracked.append(e)
+            strict.append(e if int(r["untracked"]) == 0 else math.nan)
+    conv = s.get("convergence_step")
+    return {
+        **{k: v for k, v in asdict(spec).items() if k != "keep"},
+        "mean_error_m": s.get("mean_error_m"), "convergence_step": conv,
+        "convergence_s": None if conv is None else round(conv * DT_S, 3),
+        "valid_v": bool(s.get("valid_v")), "min_separation_m": s.get("min_separation_m"),
+        "final_untracked": s.get("final_untracked"), **_transients(strict),
+        "wall_s": wall_s, "run_dir": str(run_dir) if kept else "",
+        "series": tracked[::SERIES_EVERY_STEPS],  # mean over the followers tracking someone
+    }
+
+
+def run_inprocess_spec(spec: RunSpec, run_dir: Path) -> float:
+    """One in-process run writing its outputs to run_dir; returns its wall time (s)."""
+    from launcher.engine import RunConfig, run_inprocess
+
+    tuning, gains = CONTROLLERS[spec.controller]
+    rc = make_config(spec.route, "formation", tuning)
+    if gains is not None:
+        rc = replace(rc, fixed_gains=gains)
+    t0 = time.perf_counter()
+    run_inprocess(RunConfig(spec.n, spec.steps, spec.seed, spec.route, robot=rc), run_dir)
+    return time.perf_counter() - t0
+
+
+def run_distributed_spec(spec: RunSpec, run_dir: Path) -> float:
+    """One `launcher spawn` subprocess writing to run_dir; returns its wall time (s)."""
+    tuning, gains = CONTROLLERS[spec.controller]
+    if gains is not None:
+        raise ValueError("fixed gain sets are not passed to robot processes")
+    argv = [sys.executable, "-m", "launcher.cli", "spawn", "--n", str(spec.n), "--steps",
+            str(spec.steps), "--seed", str(spec.seed), "--route", spec.route, "--tuning",
+            tuning, "--out", str(run_dir), "--quiet"]
+    t0 = time.perf_counter()
+    p = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
+    if p.returncode != 0 or not (run_dir / "summary.json").exists():
+        tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"spawn {spec.tag} ended with {p.returncode}: {tail}")
+    return time.perf_counter() - t0
+
+
+def run_one(spec: RunSpec, out_root: Path) -> dict[str, Any]:
+    """Run a spec; kept runs leave their outputs in out_root/runs/<tag>, the others in a
+    temporary folder that is removed once read."""
+    run = run_distributed_spec if spec.engine == "distributed" else run_inprocess_spec
+    if spec.keep:
+        run_dir = out_root / "runs" / f"{spec.engine}-{spec.tag}"
+        return _row(spec, run_dir, run(spec, run_dir), kept=True)
+    with tempfile.TemporaryDirectory(prefix="bso-exp-") as tmp:
+        run_dir = Path(tmp) / spec.tag
+        return _row(spec, run_dir, run(spec, run_dir), kept=False)
+
+
+def _worker(args: tuple[int, RunSpec, Path]) -> tuple[int, dict[str, Any]]:
+    i, spec, out_root = args
+    return i, run_one(spec, out_root)
+
+
+def run_all(specs: list[RunSpec], out_root: Path, jobs: int,
+            on_done: Callable[[int, dict[str, Any]], None]) -> list[dict[str, Any]]:
+    """Run every spec in `jobs` processes, the most expensive first (load balance); the
+    rows come back in the order of `specs`."""
+    order = sorted(((i, s, out_root) for i, s in enumerate(specs)), key=lambda a: -a[1].cost)
+    rows: dict[int, dict[str, Any]] = {}
+    if jobs <= 1 or len(specs) == 1:
+        results = map(_worker, order)
+        for k, (i, r) in enumerate(results):
+            rows[i] = r
+            on_done(k + 1, r)
+    else:
+        # forkserver: workers start from a clean interpreter, never a fork of a process that
+        # may have imported zenoh (REFERENCE.md s.5)
+        ctx = multiprocessing.get_context("forkserver")
+        with ctx.Pool(min(jobs, len(specs))) as pool:
+            for k, (i, r) in enumerate(pool.imap_unordered(_worker, order)):
+                rows[i] = r
+                on_done(k + 1, r)
+    return [rows[i] for i in range(len(specs))]
+
+
+# -- summaries -------------------------------------------------------------------------------
+def _mean_sd(vals: list[float]) -> tuple[float | None, float | None]:
+    if not vals:
+        return None, None
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One table row per (scenario, N, controller, engine): counts over all runs, errors and
+    times (mean, sd) over the runs that converged with a valid V."""
+    groups: dict[tuple[str, int, str, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["n"], r["controller"], r["engine"]), []).append(r)
+    table = []
+    for (scenario, n, ctrl, engine), rs in groups.items():
+        ok = [r for r in rs if r["convergence_step"] is not None and r["valid_v"]]
+        err, err_sd = _mean_sd([r["mean_error_m"] for r in ok])
+        conv, conv_sd = _mean_sd([r["convergence_s"] for r in ok])
+        peak, peak_sd = _mean_sd([r["peak_after_formed_m"] for r in rs
+                                  if r["peak_after_formed_m"] is not None])
+        tails = [r["mean_error_m"] for r in rs if r["mean_error_m"] is not None]
+        seps = [r["min_separation_m"] for r in rs if r["min_separation_m"] is not None]
+        table.append({
+            "scenario": scenario, "n": n, "controller": ctrl, "engine": engine,
+            "steps": rs[0]["steps"], "runs": len(rs), "converged": len(ok),
+            "error_m": err, "error_sd_m": err_sd, "conv_s": conv, "conv_sd_s": conv_sd,
+            "final_error_all_m": float(np.median(tails)) if tails else None,
+            "peak_after_formed_m": peak, "peak_sd_m": peak_sd,
+            "min_separation_m": min(seps) if seps else None,
+            "wall_s": float(np.mean([r["wall_s"] for r in rs])),
+        })
+    return table
+
+
+def _f(x: float | None, fmt: str) -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
+    head = ["scenario", "N", *(["controller"] if with_controller else []), "engine", "steps",
+            "converged", "error after convergence (m)", "convergence time (s)",
+            "median final error, all runs (m)", "peak error once formed (m)",
+            "min separation (m)", "wall per run (s)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for t in table:
+        err = "-" if t["error_m"] is None else \
+            f"{t['error_m']:.4f} ± {t['error_sd_m']:.4f}"
+        conv = "-" if t["conv_s"] is None else f"{t['conv_s']:.1f} ± {t['conv_sd_s']:.1f}"
+        cells = [t["scenario"], str(t["n"]),
+                 *([CONTROLLER_LABELS[t["controller"]]] if with_controller else []),
+                 t["engine"], str(t["steps"]), f"{t['converged']}/{t['runs']}", err, conv,
+                 _f(t["final_error_all_m"], ".4f"), _f(t["peak_after_formed_m"], ".3f"),
+                 _f(t["min_separation_m"], ".3f"), _f(t["wall_s"], ".1f")]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv_value(v: Any) -> Any:
+    return "" if v is None else v
+
+
+def write_tables(out: Path, rows: list[dict[str, Any]], table: list[dict[str, Any]]) -> None:
+    cols = [k for k in rows[0] if k != "series"]
+    with open(out / "runs.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        w.writerows([_csv_value(r[c]) for c in cols] for r in rows)
+    with open(out / "table.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(table[0]))
+        w.writerows([_csv_value(v) for v in t.values()] for t in table)
+    with open(out / "series.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scenario", "n", "controller", "engine", "seed", "step", "mean_err"])
+        for r in rows:
+            for j, e in enumerate(r["series"]):
+                w.writerow([r["scenario"], r["n"], r["controller"], r["engine"], r["seed"],
+                            j * SERIES_EVERY_STEPS, f"{e:.6g}"])
+
+
+def write_markdown(cfg: ExperimentConfig, out: Path, table: list[dict[str, Any]],
+                   figures: list[tuple[str, str]], wall_s: float) -> Path:
+    ncpu = os.cpu_count()
+    text = [f"# Experiment `{cfg.name}`\n",
+            f"Command: `{cfg.command}`  \n"
+            f"Seeds 1..{cfg.runs} per row, engine {cfg.engine}, {cfg.jobs} job(s) on a "
+            f"{ncpu}-core machine; wall time {wall_s / 60:.1f} min.\n",
+            "'converged' counts runs whose swarm-mean error stays below 0.1 m to the end with "
+            "every follower tracking and a valid V; error and time columns are mean ± sd over "
+            "those runs. 'median final error' is over all runs (last 100 steps); 'peak error "
+            "once formed' is the worst swarm-mean error after it first fell below 0.1 m.\n",
+            markdown_table(table, cfg.name == "baselines")]
+    text += [f"![{caption}]({name})\n" for name, caption in figures]
+    path = out / "results.md"
+    path.write_text("\n".join(text))
+    return path
+
+
+# -- the command -----------------------------------------------------------------------------
+def run_experiment(cfg: ExperimentConfig) -> int:
+    from launcher import plots
+
+    specs = plan(cfg)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    bar = Progress(len(specs), cfg.name, enabled=False if cfg.quiet else None)
+    t0 = time.monotonic()
+
+    def done(k: int, r: dict[str, Any]) -> None:
+        bar.update(k, f"last: N={r['n']} {r['controller']} s{r['seed']} "
+                   f"err {_f(r['mean_error_m'], '.3f')} m")
+
+    rows = run_all(specs, cfg.out, cfg.jobs, done)
+    bar.close()
+    wall = time.monotonic() - t0
+    table = aggregate(rows)
+    write_tables(cfg.out, rows, table)
+    figures = plots.experiment_figures(cfg.name, cfg.out, rows, table)
+    md = write_markdown(cfg, cfg.out, table, figures, wall)
+    (cfg.out / "experiment.json").write_text(json.dumps(
+        {"name": cfg.name, "command": cfg.command, "runs": cfg.runs, "sizes": cfg.sizes,
+         "jobs": cfg.jobs, "engine": cfg.engine, "wall_s": wall}, indent=1) + "\n")
+    conv = sum(t["converged"] for t in table)
+    print(f"{cfg.name}: {len(rows)} runs in {wall:.0f} s, {conv} converged; "
+          f"table and figures in {md.parent}/ (results.md, table.csv, runs.csv)")
+    return 0

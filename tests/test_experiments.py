@@ -1,0 +1,84 @@
+"""`launcher experiment`: a reduced scalability sweep end to end (runs in CI), the plan of
+every experiment, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from launcher.experiments import CONTROLLERS, PAPER_SIZES, ExperimentConfig, plan, steps_for
+
+
+def test_reduced_scalability_sweep(tmp_path: Path) -> None:
+    out = tmp_path / "sc"
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", "scalability",
+                        "--sizes", "5,11", "--runs", "2", "--jobs", "2", "--steps", "800",
+                        "--out", str(out)], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    with open(out / "runs.csv") as f:
+        runs = list(csv.DictReader(f))
+    assert sorted((int(r["n"]), int(r["seed"])) for r in runs) == [(5, 1), (5, 2), (11, 1),
+                                                                 (11, 2)]
+    for r in runs:
+        err = float(r["mean_error_m"])
+        assert math.isfinite(err) and 0.0 < err < 0.05, r  # the paper's level, not a zero
+        assert r["convergence_step"] != "" and 0 < int(r["convergence_step"]) < 800, r
+        assert r["valid_v"] == "True" and float(r["min_separation_m"]) >= 0.5, r
+    with open(out / "table.csv") as f:
+        table = {int(t["n"]): t for t in csv.DictReader(f)}
+    assert set(table) == {5, 11}
+    for t in table.values():
+        assert t["converged"] == "2" and t["runs"] == "2"
+        assert 0.0 < float(t["error_m"]) < 0.05 and 0.0 < float(t["conv_s"]) < 80.0
+    md = (out / "results.md").read_text()
+    assert "| straight | 11 | inprocess | 800 | 2/2 |" in md
+    for png in ("scalability.png", "scalability_errors_n11.png", "scalability_series.png"):
+        assert f"]({png})" in md
+        data = (out / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and 10_000 < len(data) < 300_000
+    with open(out / "series.csv") as f:
+        series = list(csv.DictReader(f))
+    assert len(series) == 4 * 80  # every 10 steps
+    kept = out / "runs" / "inprocess-straight-bso-n11-s1"
+    assert json.loads((kept / "summary.json").read_text())["n_robots"] == 11
+    assert json.loads((out / "experiment.json").read_text())["wall_s"] > 0
+
+
+def test_plans() -> None:
+    def cfg(name: str, sizes: tuple[int, ...], runs: int = 10) -> ExperimentConfig:
+        return ExperimentConfig(name, Path("x"), runs, sizes, 1)
+
+    sc = plan(cfg("scalability", PAPER_SIZES))
+    assert len(sc) == 120 and [s for s in sc if s.keep] == [s for s in sc
+                                                           if s.n == 51 and s.seed == 1]
+    assert [steps_for(n, "straight") for n in (5, 21, 31, 51)] == [1000, 1500, 2000, 3000]
+    fo = plan(cfg("formation", (11,)))
+    assert {s.route for s in fo} == {"straight"} and sum(s.keep for s in fo) == 1
+    assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}
+    bl = plan(cfg("baselines", (11,), runs=2))
+    assert {s.controller for s in bl} == set(CONTROLLERS)
+    assert len(bl) == 2 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
+    assert {s.route for s in bl} == {"straight", "uturn"}
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["nosuch"], "invalid choice: 'nosuch'"),
+    (["scalability", "--sizes", "5,x"], "--sizes must look like 5,11,21"),
+    (["scalability", "--sizes", "1"], "--sizes must be in [2, 1000]"),
+    (["scalability", "--runs", "0"], "--runs must be in [1, 1000]"),
+    (["scalability", "--engine", "cloud"], "invalid choice: 'cloud'"),
+    (["baselines", "--engine", "distributed"], "baselines runs in-process only"),
+    (["formation", "--jobs", "-2"], "--jobs must be in [1, 256]"),
+])
+def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", *args],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], p.stderr
