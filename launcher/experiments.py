@@ -18,6 +18,7 @@ import json
 import math
 import multiprocessing
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -166,7 +167,8 @@ def _transients(strict: list[float]) -> dict[str, float | int | None]:
             "mean_after_formed_m": float(np.mean(tail))}
 
 
-def _row(spec: RunSpec, run_dir: Path, wall_s: float, kept: bool) -> dict[str, Any]:
+def _row(spec: RunSpec, run_dir: Path, times: tuple[float, float],
+         kept: bool) -> dict[str, Any]:
     """The run's results from its summary.json and swarm.csv (docs/outputs.md)."""
     s = json.loads((run_dir / "summary.json").read_text())
     tracked, strict = [], []
@@ -182,38 +184,45 @@ def _row(spec: RunSpec, run_dir: Path, wall_s: float, kept: bool) -> dict[str, A
         "convergence_s": None if conv is None else round(conv * DT_S, 3),
         "valid_v": bool(s.get("valid_v")), "min_separation_m": s.get("min_separation_m"),
         "final_untracked": s.get("final_untracked"), **_transients(strict),
-        "wall_s": wall_s, "run_dir": str(run_dir) if kept else "",
+        "wall_s": times[0], "cpu_s": times[1], "run_dir": str(run_dir) if kept else "",
         "series": tracked[::SERIES_EVERY_STEPS],  # mean over the followers tracking someone
     }
 
 
-def run_inprocess_spec(spec: RunSpec, run_dir: Path) -> float:
-    """One in-process run writing its outputs to run_dir; returns its wall time (s)."""
+def _cpu_s() -> float:
+    """CPU time of this process and its waited-for descendants (a spawn run's processes)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), \
+        resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def run_inprocess_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
+    """One in-process run writing its outputs to run_dir; returns (wall s, CPU s)."""
     from launcher.engine import RunConfig, run_inprocess
 
     tuning, gains = CONTROLLERS[spec.controller]
     rc = make_config(spec.route, "formation", tuning)
     if gains is not None:
         rc = replace(rc, fixed_gains=gains)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     run_inprocess(RunConfig(spec.n, spec.steps, spec.seed, spec.route, robot=rc), run_dir)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu_s() - c0
 
 
-def run_distributed_spec(spec: RunSpec, run_dir: Path) -> float:
-    """One `launcher spawn` subprocess writing to run_dir; returns its wall time (s)."""
+def run_distributed_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
+    """One `launcher spawn` subprocess writing to run_dir; returns (wall s, CPU s)."""
     tuning, gains = CONTROLLERS[spec.controller]
     if gains is not None:
         raise ValueError("fixed gain sets are not passed to robot processes")
     argv = [sys.executable, "-m", "launcher.cli", "spawn", "--n", str(spec.n), "--steps",
             str(spec.steps), "--seed", str(spec.seed), "--route", spec.route, "--tuning",
             tuning, "--out", str(run_dir), "--quiet"]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     p = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
     if p.returncode != 0 or not (run_dir / "summary.json").exists():
         tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
         raise RuntimeError(f"spawn {spec.tag} ended with {p.returncode}: {tail}")
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, _cpu_s() - c0
 
 
 def run_one(spec: RunSpec, out_root: Path) -> dict[str, Any]:
@@ -285,6 +294,7 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "peak_after_formed_m": peak, "peak_sd_m": peak_sd,
             "min_separation_m": min(seps) if seps else None,
             "wall_s": float(np.mean([r["wall_s"] for r in rs])),
+            "cpu_s": float(np.mean([r["cpu_s"] for r in rs])),
         })
     return table
 
@@ -297,7 +307,7 @@ def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
     head = ["scenario", "N", *(["controller"] if with_controller else []), "engine", "steps",
             "converged", "error after convergence (m)", "convergence time (s)",
             "median final error, all runs (m)", "peak error once formed (m)",
-            "min separation (m)", "wall per run (s)"]
+            "min separation (m)", "CPU per run (s)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in table:
         err = "-" if t["error_m"] is None else \
@@ -307,7 +317,7 @@ def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
                  *([CONTROLLER_LABELS[t["controller"]]] if with_controller else []),
                  t["engine"], str(t["steps"]), f"{t['converged']}/{t['runs']}", err, conv,
                  _f(t["final_error_all_m"], ".4f"), _f(t["peak_after_formed_m"], ".3f"),
-                 _f(t["min_separation_m"], ".3f"), _f(t["wall_s"], ".1f")]
+                 _f(t["min_separation_m"], ".3f"), _f(t["cpu_s"], ".1f")]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -336,12 +346,14 @@ def write_tables(out: Path, rows: list[dict[str, Any]], table: list[dict[str, An
 
 
 def write_markdown(cfg: ExperimentConfig, out: Path, table: list[dict[str, Any]],
-                   figures: list[tuple[str, str]], wall_s: float) -> Path:
+                   figures: list[tuple[str, str]], timing: dict[str, float]) -> Path:
     ncpu = os.cpu_count()
     text = [f"# Experiment `{cfg.name}`\n",
             f"Command: `{cfg.command}`  \n"
             f"Seeds 1..{cfg.runs} per row, engine {cfg.engine}, {cfg.jobs} job(s) on a "
-            f"{ncpu}-core machine; wall time {wall_s / 60:.1f} min.\n",
+            f"{ncpu}-core machine; wall time {timing['wall_s'] / 60:.1f} min; CPU time of "
+            f"the runs {timing['cpu_s'] / 60:.1f} min (load average {timing['load_start']:.1f} "
+            f"at the start, {timing['load_end']:.1f} at the end: the machine may be shared).\n",
             "'converged' counts runs whose swarm-mean error stays below 0.1 m to the end with "
             "every follower tracking and a valid V; error and time columns are mean ± sd over "
             "those runs. 'median final error' is over all runs (last 100 steps); 'peak error "
@@ -366,16 +378,19 @@ def run_experiment(cfg: ExperimentConfig) -> int:
         bar.update(k, f"last: N={r['n']} {r['controller']} s{r['seed']} "
                    f"err {_f(r['mean_error_m'], '.3f')} m")
 
+    load0 = os.getloadavg()[0]
     rows = run_all(specs, cfg.out, cfg.jobs, done)
     bar.close()
     wall = time.monotonic() - t0
+    timing = {"wall_s": wall, "cpu_s": sum(r["cpu_s"] for r in rows), "load_start": load0,
+              "load_end": os.getloadavg()[0]}
     table = aggregate(rows)
     write_tables(cfg.out, rows, table)
     figures = plots.experiment_figures(cfg.name, cfg.out, rows, table)
-    md = write_markdown(cfg, cfg.out, table, figures, wall)
+    md = write_markdown(cfg, cfg.out, table, figures, timing)
     (cfg.out / "experiment.json").write_text(json.dumps(
         {"name": cfg.name, "command": cfg.command, "runs": cfg.runs, "sizes": cfg.sizes,
-         "jobs": cfg.jobs, "engine": cfg.engine, "wall_s": wall}, indent=1) + "\n")
+         "jobs": cfg.jobs, "engine": cfg.engine, **timing}, indent=1) + "\n")
     conv = sum(t["converged"] for t in table)
     print(f"{cfg.name}: {len(rows)} runs in {wall:.0f} s, {conv} converged; "
           f"table and figures in {md.parent}/ (results.md, table.csv, runs.csv)")

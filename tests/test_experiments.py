@@ -82,3 +82,26 @@ def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_transients_and_aggregate() -> None:
+    from launcher.experiments import _transients, aggregate
+
+    nan = math.nan
+    t = _transients([nan, 0.5, 0.08, 0.3, nan, 0.02, 0.01])
+    assert t == {"first_formed_step": 2, "peak_after_formed_m": 0.3,
+                 "mean_after_formed_m": pytest.approx((0.08 + 0.3 + 0.02 + 0.01) / 4)}
+    assert _transients([nan, 0.5])["first_formed_step"] is None
+
+    def row(seed: int, err: float | None, conv: int | None, valid: bool = True) -> dict:  # type: ignore[type-arg]
+        return {"scenario": "s", "n": 5, "controller": "bso", "engine": "inprocess",
+                "steps": 100, "seed": seed, "mean_error_m": err, "convergence_step": conv,
+                "convergence_s": None if conv is None else conv / 10, "valid_v": valid,
+                "peak_after_formed_m": None, "min_separation_m": 0.6 + seed / 10,
+                "wall_s": 1.0, "cpu_s": 2.0}
+
+    (a,) = aggregate([row(1, 0.01, 50), row(2, 0.03, 70), row(3, 0.5, None),
+                      row(4, 0.02, 60, valid=False)])
+    assert a["runs"] == 4 and a["converged"] == 2  # no convergence / no valid V: not counted
+    assert a["error_m"] == pytest.approx(0.02) and a["conv_s"] == pytest.approx(6.0)
+    assert a["final_error_all_m"] == pytest.approx(0.025) and a["min_separation_m"] == 0.7
