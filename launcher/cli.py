@@ -230,13 +230,21 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     ex.add_argument("--steps", type=_positive_int("--steps", 1), default=None,
                     help="steps of every run (default: grows with N, see steps_for)")
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
+    ex.add_argument("--replot", action="store_true",
+                    help="only redraw the figures and results.md of a finished --out DIR")
     ex.set_defaults(func=cmd_experiment)
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     import os
 
-    from launcher.experiments import DEFAULT_RUNS, DEFAULT_SIZES, ExperimentConfig, run_experiment
+    from launcher.experiments import (
+        DEFAULT_RUNS,
+        DEFAULT_SIZES,
+        ExperimentConfig,
+        replot,
+        run_experiment,
+    )
 
     if args.name == "baselines" and args.engine == "distributed":
         sys.stderr.write("launcher: error: baselines runs in-process only (fixed gain sets "
@@ -246,6 +254,11 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     runs = args.runs or DEFAULT_RUNS[args.name]
     sizes = args.sizes or DEFAULT_SIZES[args.name]
     out = args.out or Path("runs") / f"experiment-{args.name}"
+    if args.replot:
+        if not (out / "experiment.json").exists():
+            sys.stderr.write(f"launcher: error: --replot: no finished experiment in {out}\n")
+            return 2
+        return replot(ExperimentConfig(args.name, out, runs, sizes, jobs))
     cmd = (f"launcher experiment {args.name} --runs {runs} --sizes {','.join(map(str, sizes))} "
            f"--jobs {jobs} --engine {args.engine}"
            + (f" --steps {args.steps}" if args.steps else "") + f" --out {out}")

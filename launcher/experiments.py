@@ -365,6 +365,45 @@ def write_markdown(cfg: ExperimentConfig, out: Path, table: list[dict[str, Any]]
     return path
 
 
+def load_rows(out: Path) -> list[dict[str, Any]]:
+    """The rows of runs.csv and series.csv, typed as `run_one` returns them."""
+    ints = ("n", "steps", "seed", "convergence_step", "final_untracked", "first_formed_step")
+    floats = ("mean_error_m", "convergence_s", "min_separation_m", "peak_after_formed_m",
+              "mean_after_formed_m", "wall_s", "cpu_s")
+    rows = []
+    with open(out / "runs.csv") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, Any] = dict(r)
+            for k in ints:
+                row[k] = None if r[k] == "" else int(r[k])
+            for k in floats:
+                row[k] = None if r[k] == "" else float(r[k])
+            row["valid_v"] = r["valid_v"] == "True"
+            row["series"] = []
+            rows.append(row)
+    index = {(r["scenario"], r["n"], r["controller"], r["engine"], r["seed"]): r for r in rows}
+    with open(out / "series.csv") as f:
+        for s in csv.DictReader(f):
+            key = (s["scenario"], int(s["n"]), s["controller"], s["engine"], int(s["seed"]))
+            index[key]["series"].append(float(s["mean_err"]))
+    return rows
+
+
+def replot(cfg: ExperimentConfig) -> int:
+    """Redraw the figures and results.md of a finished experiment from its CSVs."""
+    from launcher import plots
+
+    info = json.loads((cfg.out / "experiment.json").read_text())
+    rows = load_rows(cfg.out)
+    table = aggregate(rows)
+    figures = plots.experiment_figures(info["name"], cfg.out, rows, table)
+    cfg = replace(cfg, name=info["name"], runs=info["runs"], jobs=info["jobs"],
+                  engine=info["engine"], command=info["command"])
+    md = write_markdown(cfg, cfg.out, table, figures, info)
+    print(f"{cfg.name}: redrew {len(figures)} figures and {md}")
+    return 0
+
+
 # -- the command -----------------------------------------------------------------------------
 def run_experiment(cfg: ExperimentConfig) -> int:
     from launcher import plots

@@ -18,7 +18,7 @@ import numpy as np
 
 GAINS = ("k_xp", "k_xi", "k_xd", "k_yp", "k_yi", "k_yd", "k_θp", "k_θi", "k_θd")
 SIDE_COLOURS = {1: "tab:blue", -1: "tab:red", 0: "grey"}
-DPI = 72  # keeps every PNG well under 300 KB
+DPI = 64  # keeps every PNG under 300 KB (Fig. 11 at N = 51 is the largest, ~230 KB)
 CONTROLLER_COLOURS = {"bso": "tab:blue", "pso": "tab:orange", "random": "tab:green",
                       "best-fixed": "tab:purple", "naive-fixed": "tab:grey"}
 
@@ -131,26 +131,36 @@ def errors(run: RunData, path: Path, caption: str) -> None:
 
 
 def swarm_series(rows: list[dict[str, Any]], path: Path, caption: str,
-                 key: str = "n") -> None:
-    """Swarm-mean error over time of every run, one colour per value of `key`."""
+                 median: bool = False) -> None:
+    """Swarm-mean error over time per N: every run, or (`median`) the median over seeds."""
     plt = _plt()
     from launcher.experiments import DT_S, SERIES_EVERY_STEPS
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    values = sorted({r[key] for r in rows}, key=str)
-    cmap = plt.get_cmap("viridis", max(len(values), 2))
-    for j, v in enumerate(values):
-        for k, r in enumerate(x for x in rows if x[key] == v):
-            t = np.arange(len(r["series"])) * SERIES_EVERY_STEPS * DT_S
-            ax.plot(t, r["series"], lw=0.6, alpha=0.7, color=cmap(j),
-                    label=f"{key} = {v}" if k == 0 else None)
+    sizes = sorted({r["n"] for r in rows})
+    cmap = plt.get_cmap("viridis", max(len(sizes), 2))
+    for j, n in enumerate(sizes):
+        rs = [r for r in rows if r["n"] == n]
+        if median:
+            m = min(len(r["series"]) for r in rs)
+            lines = [_nanmedian(np.asarray([r["series"][:m] for r in rs], float))]
+        else:
+            lines = [np.asarray(r["series"], float) for r in rs]
+        for k, y in enumerate(lines):
+            t = np.arange(len(y)) * SERIES_EVERY_STEPS * DT_S
+            ax.plot(t, y, lw=0.9 if median else 0.6, alpha=0.9 if median else 0.6,
+                    color=cmap(j), label=f"N = {n}" if k == 0 else None)
     ax.set_yscale("log")
     ax.axhline(0.1, ls="--", color="k", lw=0.8)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("swarm-mean error (m)")
+    ax.set_ylabel("swarm-mean error (m)" + (", median over seeds" if median else ""))
     ax.set_title(caption, fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     _save(fig, path)
+
+
+def median_series(rows: list[dict[str, Any]], path: Path, caption: str) -> None:
+    swarm_series(rows, path, caption, median=True)
 
 
 def scalability(table: list[dict[str, Any]], path: Path, caption: str) -> None:
@@ -226,8 +236,7 @@ def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> N
                 continue
             m = min(len(r["series"]) for r in rs)
             a = np.asarray([r["series"][:m] for r in rs], dtype=float)
-            with np.errstate(all="ignore"):
-                med = np.nanmedian(np.where(np.isfinite(a), a, np.nan), axis=0)
+            med = _nanmedian(a)
             t = np.arange(m) * SERIES_EVERY_STEPS * DT_S
             ax.plot(t, med, lw=0.9, color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
         ax.set_yscale("log")
@@ -269,13 +278,23 @@ def experiment_figures(name: str, out: Path, rows: list[dict[str, Any]],
             n = run.summary["n_robots"]
             add(f"scalability_errors_n{n}.png", f"Fig. 11: errors with {n - 1} followers",
                 errors, run)
-        add("scalability_series.png", "swarm-mean error of every run, by N", swarm_series, rows)
+        add("scalability_series.png", "swarm-mean error over time, median over seeds, by N",
+            median_series, rows)
     else:
         add("baselines.png", "baselines: the same scenarios under each controller",
             baselines, table)
         add("baselines_series.png", "swarm-mean error over time per controller",
             controller_series, rows)
     return figs
+
+
+def _nanmedian(a: np.ndarray) -> np.ndarray:
+    """Median over runs (axis 0) of the finite values; NaN where no run has one."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: nobody tracking
+        return np.nanmedian(np.where(np.isfinite(a), a, np.nan), axis=0)
 
 
 def _num(x: float | None, fmt: str) -> str:
