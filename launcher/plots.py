@@ -217,7 +217,8 @@ def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
                    color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
         ax.set_xticks(x, [f"{sc.split(' ')[0]}\nN={n}" for sc, n in cases], fontsize=8)
         ax.set_ylabel(label)
-    axes[0].legend(fontsize=7)
+    axes[0].set_ylim(0.0, 1.7)  # room for the legend above the bars
+    axes[0].legend(fontsize=7, loc="upper center", ncol=2)
     fig.suptitle(caption, fontsize=10)
     _save(fig, path)
 
