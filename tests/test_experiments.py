@@ -105,3 +105,24 @@ def test_transients_and_aggregate() -> None:
     assert a["runs"] == 4 and a["converged"] == 2  # no convergence / no valid V: not counted
     assert a["error_m"] == pytest.approx(0.02) and a["conv_s"] == pytest.approx(6.0)
     assert a["final_error_all_m"] == pytest.approx(0.025) and a["min_separation_m"] == 0.7
+
+
+def test_distributed_engine_rows_equal_inprocess(tmp_path: Path) -> None:
+    """The same experiment through `launcher spawn` subprocesses gives the same rows."""
+    rows = {}
+    for engine in ("inprocess", "distributed"):
+        out = tmp_path / engine
+        p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", "scalability",
+                            "--sizes", "5", "--runs", "1", "--steps", "400", "--engine",
+                            engine, "--out", str(out), "--quiet"],
+                           capture_output=True, text=True, timeout=240)
+        assert p.returncode == 0, p.stderr
+        with open(out / "runs.csv") as f:
+            (rows[engine],) = list(csv.DictReader(f))
+    a, b = rows["inprocess"], rows["distributed"]
+    assert b["engine"] == "distributed" and a["engine"] == "inprocess"
+    for k in ("mean_error_m", "convergence_step", "valid_v", "min_separation_m",
+              "peak_after_formed_m"):
+        assert a[k] == b[k], k
+    assert (tmp_path / "distributed" / "runs" / "distributed-straight-bso-n5-s1" /
+            "summary.json").exists()
