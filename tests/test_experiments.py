@@ -1,0 +1,128 @@
+"""`launcher experiment`: a reduced scalability sweep end to end (runs in CI), the plan of
+every experiment, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from launcher.experiments import CONTROLLERS, PAPER_SIZES, ExperimentConfig, plan, steps_for
+
+
+def test_reduced_scalability_sweep(tmp_path: Path) -> None:
+    out = tmp_path / "sc"
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", "scalability",
+                        "--sizes", "5,11", "--runs", "2", "--jobs", "2", "--steps", "800",
+                        "--out", str(out)], capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    with open(out / "runs.csv") as f:
+        runs = list(csv.DictReader(f))
+    assert sorted((int(r["n"]), int(r["seed"])) for r in runs) == [(5, 1), (5, 2), (11, 1),
+                                                                 (11, 2)]
+    for r in runs:
+        err = float(r["mean_error_m"])
+        assert math.isfinite(err) and 0.0 < err < 0.05, r  # the paper's level, not a zero
+        assert r["convergence_step"] != "" and 0 < int(r["convergence_step"]) < 800, r
+        assert r["valid_v"] == "True" and float(r["min_separation_m"]) >= 0.5, r
+    with open(out / "table.csv") as f:
+        table = {int(t["n"]): t for t in csv.DictReader(f)}
+    assert set(table) == {5, 11}
+    for t in table.values():
+        assert t["converged"] == "2" and t["runs"] == "2"
+        assert 0.0 < float(t["error_m"]) < 0.05 and 0.0 < float(t["conv_s"]) < 80.0
+    md = (out / "results.md").read_text()
+    assert "| straight | 11 | inprocess | 800 | 2/2 |" in md
+    for png in ("scalability.png", "scalability_errors_n11.png", "scalability_series.png"):
+        assert f"]({png})" in md
+        data = (out / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and 10_000 < len(data) < 300_000
+    with open(out / "series.csv") as f:
+        series = list(csv.DictReader(f))
+    assert len(series) == 4 * 80  # every 10 steps
+    kept = out / "runs" / "inprocess-straight-bso-n11-s1"
+    assert json.loads((kept / "summary.json").read_text())["n_robots"] == 11
+    assert json.loads((out / "experiment.json").read_text())["wall_s"] > 0
+
+
+def test_plans() -> None:
+    def cfg(name: str, sizes: tuple[int, ...], runs: int = 10) -> ExperimentConfig:
+        return ExperimentConfig(name, Path("x"), runs, sizes, 1)
+
+    sc = plan(cfg("scalability", PAPER_SIZES))
+    assert len(sc) == 120 and [s for s in sc if s.keep] == [s for s in sc
+                                                           if s.n == 51 and s.seed == 1]
+    assert [steps_for(n, "straight") for n in (5, 21, 31, 51)] == [1000, 1500, 2000, 3000]
+    fo = plan(cfg("formation", (11,)))
+    assert {s.route for s in fo} == {"straight"} and sum(s.keep for s in fo) == 1
+    assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}
+    bl = plan(cfg("baselines", (11,), runs=2))
+    assert {s.controller for s in bl} == set(CONTROLLERS)
+    assert len(bl) == 2 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
+    assert {s.route for s in bl} == {"straight", "uturn"}
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["nosuch"], "invalid choice: 'nosuch'"),
+    (["scalability", "--sizes", "5,x"], "--sizes must look like 5,11,21"),
+    (["scalability", "--sizes", "1"], "--sizes must be in [2, 1000]"),
+    (["scalability", "--runs", "0"], "--runs must be in [1, 1000]"),
+    (["scalability", "--engine", "cloud"], "invalid choice: 'cloud'"),
+    (["baselines", "--engine", "distributed"], "baselines runs in-process only"),
+    (["formation", "--jobs", "-2"], "--jobs must be in [1, 256]"),
+])
+def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", *args],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], p.stderr
+
+
+def test_transients_and_aggregate() -> None:
+    from launcher.experiments import _transients, aggregate
+
+    nan = math.nan
+    t = _transients([nan, 0.5, 0.08, 0.3, nan, 0.02, 0.01])
+    assert t == {"first_formed_step": 2, "peak_after_formed_m": 0.3,
+                 "mean_after_formed_m": pytest.approx((0.08 + 0.3 + 0.02 + 0.01) / 4)}
+    assert _transients([nan, 0.5])["first_formed_step"] is None
+
+    def row(seed: int, err: float | None, conv: int | None, valid: bool = True) -> dict:  # type: ignore[type-arg]
+        return {"scenario": "s", "n": 5, "controller": "bso", "engine": "inprocess",
+                "steps": 100, "seed": seed, "mean_error_m": err, "convergence_step": conv,
+                "convergence_s": None if conv is None else conv / 10, "valid_v": valid,
+                "peak_after_formed_m": None, "min_separation_m": 0.6 + seed / 10,
+                "wall_s": 1.0, "cpu_s": 2.0}
+
+    (a,) = aggregate([row(1, 0.01, 50), row(2, 0.03, 70), row(3, 0.5, None),
+                      row(4, 0.02, 60, valid=False)])
+    assert a["runs"] == 4 and a["converged"] == 2  # no convergence / no valid V: not counted
+    assert a["error_m"] == pytest.approx(0.02) and a["conv_s"] == pytest.approx(6.0)
+    assert a["final_error_all_m"] == pytest.approx(0.025) and a["min_separation_m"] == 0.7
+
+
+def test_distributed_engine_rows_equal_inprocess(tmp_path: Path) -> None:
+    """The same experiment through `launcher spawn` subprocesses gives the same rows."""
+    rows = {}
+    for engine in ("inprocess", "distributed"):
+        out = tmp_path / engine
+        p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", "scalability",
+                            "--sizes", "5", "--runs", "1", "--steps", "400", "--engine",
+                            engine, "--out", str(out), "--quiet"],
+                           capture_output=True, text=True, timeout=240)
+        assert p.returncode == 0, p.stderr
+        with open(out / "runs.csv") as f:
+            (rows[engine],) = list(csv.DictReader(f))
+    a, b = rows["inprocess"], rows["distributed"]
+    assert b["engine"] == "distributed" and a["engine"] == "inprocess"
+    for k in ("mean_error_m", "convergence_step", "valid_v", "min_separation_m",
+              "peak_after_formed_m"):
+        assert a[k] == b[k], k
+    assert (tmp_path / "distributed" / "runs" / "distributed-straight-bso-n5-s1" /
+            "summary.json").exists()
