@@ -216,7 +216,7 @@ def run_distributed_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
         raise ValueError("fixed gain sets are not passed to robot processes")
     argv = [sys.executable, "-m", "launcher.cli", "spawn", "--n", str(spec.n), "--steps",
             str(spec.steps), "--seed", str(spec.seed), "--route", spec.route, "--tuning",
-            tuning, "--out", str(run_dir), "--quiet"]
+            tuning, "--out", str(run_dir), "--quiet", "--no-record"]
     t0, c0 = time.perf_counter(), _cpu_s()
     p = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
     if p.returncode != 0 or not (run_dir / "summary.json").exists():
