@@ -121,18 +121,31 @@ class LeaderView:
         elif self.alone_since is None:
             self.alone_since = tick
         heard: dict[Claim, list[tuple[int, int, Seen]]] = {}
-        for s in neighbours:
-            got = claim_of(s)
-            if got is None:
+        seen_claims, me = self.seen, self.my_id
+        for s in neighbours:  # claim_of, inlined: this loop runs N x neighbours per tick
+            bc = s.bc
+            if bc is None:
                 continue
-            claim, stamp, hops = got
-            if claim[1] == self.my_id:
+            if bc["role"] == "leader":
+                claim, hops = (bc["epoch"], s.id), 0
+            else:
+                lid = bc["lid"]
+                if lid < 0:
+                    continue
+                claim, hops = (bc["epoch"], lid), bc["hops"]
+            if claim[1] == me:
                 continue  # my own claim relayed back: live only while I lead, and I know
-            heard.setdefault(claim, []).append((stamp, hops, s))
-            prev = self.seen.get(claim)
+            stamp = bc["lseq"]
+            got = heard.get(claim)
+            if got is None:
+                heard[claim] = [(stamp, hops, s)]
+            else:
+                got.append((stamp, hops, s))
+            prev = seen_claims.get(claim)
             if prev is None or stamp > prev[0]:
-                self.seen[claim] = (stamp, tick)
-            self.max_epoch = max(self.max_epoch, claim[0])
+                seen_claims[claim] = (stamp, tick)
+                if claim[0] > self.max_epoch:
+                    self.max_epoch = claim[0]
         self._forget(tick)
         # live: grew lately, heard this tick or not (a lost message is not a lost leader)
         live = [c for c, (_, grew) in self.seen.items() if tick - grew <= self.timeout_ticks]
