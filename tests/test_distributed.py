@@ -119,7 +119,7 @@ HOSTILE = [
 
 
 def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
-    n, steps, run = 5, 1500, "hostile"  # long enough that the burst lands mid-run
+    n, steps, run = 5, 2500, "hostile"  # long enough that the burst lands mid-run
     from agents.robot import Robot, make_config
 
     other = Robot(4, make_config(), 3, leader=False)
@@ -152,13 +152,14 @@ def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
                 time.sleep(0.02)
             pub50.undeclare()
             odd.undeclare()
+            assert world.poll() is None, "the run ended before the burst was out: no verdict"
             assert world.wait(timeout=120) == 0
             assert robots.wait(timeout=30) == 0
         finally:
             pub.undeclare()
             stop([world, robots])
     summ = json.loads((tmp_path / "summary.json").read_text())
-    assert summ["messages"]["invalid"] == sent
+    assert summ["messages"]["invalid"] == sent, summ["messages"]
     ref = run_inprocess(RunConfig(n, steps, 3), None)
     assert max_pose_diff(summ["final_poses"], ref["final_poses"]) <= 1e-9  # unharmed
 
