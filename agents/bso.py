@@ -69,7 +69,27 @@ def step_size(t: float, cfg: BsoConfig, r: float) -> float:
     return cfg.step_scale * logsig((cfg.horizon_T / 2.0 - t) / cfg.slope_k) * r
 
 
-class BsoOs:
+class KeptSets:
+    """A population of kept solutions `pop` (unit box) with their fitness `fit` (lower is
+    better): the best-so-far accessors every online optimizer here shares."""
+
+    pop: np.ndarray
+    fit: np.ndarray
+
+    @property
+    def best_index(self) -> int:
+        return int(np.argmin(self.fit))
+
+    @property
+    def best_x(self) -> np.ndarray:
+        return self.pop[self.best_index].copy()
+
+    @property
+    def best_f(self) -> float:
+        return float(self.fit[self.best_index])
+
+
+class BsoOs(KeptSets):
     """A BSO-OS population over box bounds [lower, upper]."""
 
     def __init__(
@@ -91,18 +111,6 @@ class BsoOs:
     @property
     def gen_size(self) -> int:
         return self.cfg.generation_size or self.cfg.population
-
-    @property
-    def best_index(self) -> int:
-        return int(np.argmin(self.fit))
-
-    @property
-    def best_x(self) -> np.ndarray:
-        return self.pop[self.best_index].copy()
-
-    @property
-    def best_f(self) -> float:
-        return float(self.fit[self.best_index])
 
     def initialize(self, evaluate: Evaluate) -> None:
         """Algorithm 1, line 1: evaluate the random initial population."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.bso import Evaluate
+from agents.bso import Evaluate, KeptSets
 
 # Clerc & Kennedy (2002) constriction: chi = 0.7298, c1 = c2 = chi * 2.05 = 1.4962, the
 # standard PSO setting (SPSO); no tuning was done on the tracking problem.
@@ -38,7 +38,7 @@ class PsoConfig:
             raise ValueError(f"v_max_frac must be in (0, 1], got {self.v_max_frac}")
 
 
-class _Box:
+class _Box(KeptSets):
     """Box bounds, the kept population and its fitness: what both baselines share."""
 
     def __init__(self, population: int, lower: np.ndarray, upper: np.ndarray,
@@ -54,18 +54,6 @@ class _Box:
         self.fit = np.full(population, np.inf)
         self.asks = 0
         self.last_xi = 0.0  # size of the last move (normalised units), for telemetry
-
-    @property
-    def best_index(self) -> int:
-        return int(np.argmin(self.fit))
-
-    @property
-    def best_x(self) -> np.ndarray:
-        return self.pop[self.best_index].copy()
-
-    @property
-    def best_f(self) -> float:
-        return float(self.fit[self.best_index])
 
     def _score(self, evaluate: Evaluate, cands: np.ndarray, reevaluate: bool) -> np.ndarray:
         """Fitness of cands; with `reevaluate`, the kept population is re-scored in the
