@@ -76,6 +76,18 @@ class KeptSets:
     pop: np.ndarray
     fit: np.ndarray
 
+    def _init_box(self, lower: np.ndarray, upper: np.ndarray, population: int,
+                  rng: np.random.Generator) -> None:
+        """Checked box bounds, and `population` uniform samples in it, not yet scored."""
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
+            raise ValueError("bounds must have one shape and lower < upper")
+        self.rng = rng
+        self.dim = self.lower.size
+        self.pop = rng.uniform(self.lower, self.upper, (population, self.dim))
+        self.fit = np.full(population, np.inf)
+
     @property
     def best_index(self) -> int:
         return int(np.argmin(self.fit))
@@ -96,14 +108,7 @@ class BsoOs(KeptSets):
         self, cfg: BsoConfig, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator
     ) -> None:
         self.cfg = cfg
-        self.lower = np.asarray(lower, dtype=float)
-        self.upper = np.asarray(upper, dtype=float)
-        if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
-            raise ValueError("bounds must have one shape and lower < upper")
-        self.rng = rng
-        self.dim = self.lower.size
-        self.pop = rng.uniform(self.lower, self.upper, (cfg.population, self.dim))
-        self.fit = np.full(cfg.population, np.inf)
+        self._init_box(lower, upper, cfg.population, rng)
         self.asks = 0  # candidates generated so far
         self.t0 = 0  # ask count at the last schedule restart
         self.last_xi = 0.0

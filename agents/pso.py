@@ -43,15 +43,8 @@ class _Box(KeptSets):
 
     def __init__(self, population: int, lower: np.ndarray, upper: np.ndarray,
                  rng: np.random.Generator) -> None:
-        self.lower = np.asarray(lower, dtype=float)
-        self.upper = np.asarray(upper, dtype=float)
-        if self.lower.shape != self.upper.shape or np.any(self.lower >= self.upper):
-            raise ValueError("bounds must have one shape and lower < upper")
-        self.rng = rng
-        self.dim = self.lower.size
+        self._init_box(lower, upper, population, rng)
         self.population = population
-        self.pop = rng.uniform(self.lower, self.upper, (population, self.dim))
-        self.fit = np.full(population, np.inf)
         self.asks = 0
         self.last_xi = 0.0  # size of the last move (normalised units), for telemetry
 

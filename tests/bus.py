@@ -9,6 +9,7 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 from wire.zsession import bound_endpoint, open_session, router_config
@@ -82,3 +83,18 @@ def descendants(pid: int) -> list[int]:
             out.append(k)
             todo.append(k)
     return out
+
+
+def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path,  # type: ignore[no-untyped-def]
+                         config_file: bool = False, world_args: tuple[str, ...] = ()):
+    """A world process and one `launcher robots` process for ids 0..n-1 (seed 3) on ep."""
+    bus = ["--connect", ep]
+    if config_file:  # a standard Zenoh JSON5 config instead of --connect
+        cfg = out / "zenoh.json5"
+        cfg.write_text('{ mode: "client", connect: { endpoints: ["' + ep + '"] } }')
+        bus = ["--zenoh-config", str(cfg)]
+    world = start("launcher.cli", "world", "--run", run, *bus, "--n", str(n),
+                  "--steps", str(steps), "--seed", "3", "--out", str(out), "--quiet", *world_args)
+    robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
+                   f"0-{n - 1}", "--seed", "3")
+    return world, robots

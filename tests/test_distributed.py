@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bus import alive, descendants, router, start, stop, wait_until
+from bus import alive, descendants, router, run_world_and_robots, start, stop, wait_until
 
 from launcher.engine import RunConfig, run_inprocess
 from wire import keys
@@ -49,20 +49,6 @@ def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
     assert not any(alive(p["pid"]) for p in procs)
 
 
-def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path,  # type: ignore[no-untyped-def]
-                         config_file: bool = False):
-    bus = ["--connect", ep]
-    if config_file:  # a standard Zenoh JSON5 config instead of --connect
-        cfg = out / "zenoh.json5"
-        cfg.write_text('{ mode: "client", connect: { endpoints: ["' + ep + '"] } }')
-        bus = ["--zenoh-config", str(cfg)]
-    world = start("launcher.cli", "world", "--run", run, *bus, "--n", str(n),
-                  "--steps", str(steps), "--seed", "3", "--out", str(out), "--quiet")
-    robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
-                   f"0-{n - 1}", "--seed", "3")
-    return world, robots
-
-
 def test_observer_sees_no_inbox_beyond_range(tmp_path: Path) -> None:
     """An observer on the bus checks every inbox against the ground truth of its tick."""
     n, steps, run = 9, 300, "obs"
@@ -82,7 +68,8 @@ def test_observer_sees_no_inbox_beyond_range(tmp_path: Path) -> None:
 
         subs = [s.declare_subscriber(keys.all_robot_in(run), on_in),
                 s.declare_subscriber(keys.world_tick(run), on_truth)]
-        world, robots = run_world_and_robots(ep, run, n, steps, tmp_path)
+        world, robots = run_world_and_robots(ep, run, n, steps, tmp_path,
+                                             config_file=True)  # --zenoh-config path
         try:
             assert world.wait(timeout=120) == 0
             assert robots.wait(timeout=30) == 0

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from bus import router, start, stop
+from bus import router, run_world_and_robots, stop
 
 from launcher import cli
 from launcher.engine import RunConfig, run_inprocess
@@ -367,11 +367,8 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
 
         subs = [sess.declare_subscriber(keys.all_robot_in(run), on_in),
                 sess.declare_subscriber(keys.world_tick(run), on_tick)]
-        world = start("launcher.cli", "world", "--run", run, "--connect", ep, "--n", str(n),
-                      "--steps", str(steps), "--seed", "3", "--out", str(tmp_path / "o"),
-                      "--quiet", "--scenario", str(scen))
-        robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
-                       f"0-{n - 1}", "--seed", "3")
+        world, robots = run_world_and_robots(ep, run, n, steps, tmp_path / "o",
+                                             world_args=("--scenario", str(scen)))
         try:
             assert world.wait(timeout=120) == 0
             assert robots.wait(timeout=30) == 0
