@@ -5,7 +5,7 @@ Speed cap: for every sensed robot in the front half-plane (cos(bearing) > 0) the
 close at most half of the gap above d_s + margin in one step, so two robots closing on each
 other never cross d_s + margin (the distance shrinks by at most the projection of each
 displacement on the line between them). Steering: a robot closer than `steer_range_m` in
-front blends in a full-rate turn away from it, so blocked robots go around instead of
+front blends in a turn onto the tangent past it, so blocked robots go around instead of
 waiting forever (a plain additive term settles where it cancels the wanted turn: deadlock).
 """
 
@@ -18,7 +18,9 @@ SAFE_DISTANCE_M = 0.5  # d_s, paper section V.A
 MARGIN_M = 0.05  # kept on top of d_s against noise and rounding
 STEER_RANGE_M = 0.8  # well inside l_d = 1 m, so a robot never steers away from its own target
 CREEP_MPS = 0.2  # forward speed kept while steering around a neighbour
-TURNING_RPS = 0.05  # a turn rate above this counts as wanting to move
+ABEAM_COS = 0.05  # a robot whose bearing cosine is below this is not ahead (about 87 deg)
+TANGENT_GAIN = 0.5  # share of the heading change onto the tangent made in one step
+BLOCKED_SHARE = 0.5  # the speed cap leaves less than this share of the wanted speed: blocked
 HEAD_ON_RAD = 0.2  # a robot within this bearing of dead ahead is passed on the right
 
 
@@ -28,40 +30,62 @@ def speed_cap(neighbours: Iterable[tuple[float, float]], dt_s: float,
     cap = math.inf
     for rng, brg in neighbours:
         c = math.cos(brg)
-        if c <= 0.0:
-            continue
+        if c <= ABEAM_COS:  # behind or abeam: moving on does not close in on it (to first
+            continue  # order; a robot at d_s exactly abeam must still be free to drive on)
         cap = min(cap, max(0.0, rng - d_safe_m) / (2.0 * dt_s * c))
     return cap
 
 
 def steer_away(neighbours: Iterable[tuple[float, float]],
                steer_range_m: float = STEER_RANGE_M,
-               d_safe_m: float = SAFE_DISTANCE_M) -> tuple[float, float]:
-    """(direction, strength in [0, 1]) of the turn away from the closest robot ahead within
-    steer_range_m: strength 1 at d_s, 0 at steer_range_m. Direction -1 (right) or +1 (left);
-    a robot nearly dead ahead (|bearing| < HEAD_ON_RAD) is passed keeping right, so two
-    robots meeting head-on never mirror each other into a deadlock."""
+               d_safe_m: float = SAFE_DISTANCE_M,
+               goal_bearing: float | None = None) -> tuple[float, float]:
+    """(heading change, strength in [0, 1]) that puts the closest robot ahead within
+    steer_range_m abeam, at +-90 degrees: strength 1 at d_s, 0 at steer_range_m. Moving on
+    that tangent goes around the robot (its bearing cosine is 0 there, so the speed cap
+    allows full speed); turning fully away instead swung a robot whose goal lies behind a
+    neighbour back and forth at the edge of the front half-plane, each tick (a deadlock at
+    N = 51). With a goal (its bearing, rad), the tangent nearer the goal's way is taken;
+    without, a robot left of ahead is passed keeping it on the left, one right of ahead on
+    the right; one nearly dead ahead (|bearing| < HEAD_ON_RAD) is passed keeping right, so
+    two robots meeting head-on never mirror each other."""
     best = None
     for rng, brg in neighbours:
-        if rng < steer_range_m and math.cos(brg) > 0.0 and (best is None or rng < best[0]):
+        if rng < steer_range_m and math.cos(brg) > ABEAM_COS and (best is None or rng < best[0]):
             best = (rng, brg)
     if best is None:
         return (0.0, 0.0)
     rng, brg = best
     strength = min(1.0, max(0.0, (steer_range_m - rng) / (steer_range_m - d_safe_m)))
-    direction = -1.0 if abs(brg) < HEAD_ON_RAD else (-1.0 if brg > 0.0 else 1.0)
-    return (direction, strength)
+    keep_left, keep_right = brg - math.pi / 2.0, brg + math.pi / 2.0  # keep it on my left/right
+    if goal_bearing is not None:
+        def off(a: float) -> float:
+            return abs(math.remainder(a - goal_bearing, 2.0 * math.pi))
+        return (keep_left if off(keep_left) <= off(keep_right) else keep_right, strength)
+    on_left = brg > 0.0 or abs(brg) < HEAD_ON_RAD  # pass it on my left (I keep right)
+    return (keep_left if on_left else keep_right, strength)
 
 
 def apply(v: float, w: float, neighbours: list[tuple[float, float]], dt_s: float,
-          w_max: float) -> tuple[float, float]:
-    """(v, w) after the speed cap and the steering term: the wanted turn rate is blended
-    with a full-rate turn away from the closest robot ahead, by that robot's proximity."""
-    direction, strength = steer_away(neighbours)
-    if strength > 0.0 and (v > 0.0 or abs(w) > TURNING_RPS):
-        # turned away from a robot, keep creeping forward: a robot that only rotates while
-        # a neighbour blocks its way swings back and forth between the two (deadlock)
+          w_max: float, goal_bearing: float | None = None) -> tuple[float, float]:
+    """(v, w) after the speed cap and the steering term: the wanted turn rate is blended,
+    by the closest robot's proximity, with the turn onto the tangent past it (the one
+    towards `goal_bearing`, where the robot heads, rad in its frame, if given)."""
+    turn, strength = steer_away(neighbours, goal_bearing=goal_bearing)
+    # steer by how much forward motion is wanted: a turn on the spot is left alone (it
+    # moves nobody closer; a robot turning to its slot's heading next to a neighbour was
+    # flipped back each tick), and a robot asking for a little speed is steered a little
+    # (an all-or-nothing blend chattered at v = 0+, a deadlock at N = 51)
+    strength *= min(1.0, max(0.0, v) / CREEP_MPS)
+    if strength > 0.0:
+        # going around a robot, keep creeping forward: a robot that only rotates while a
+        # neighbour blocks its way swings back and forth (deadlock)
         v = max(v, strength * CREEP_MPS)
+        w_t = max(-w_max, min(w_max, TANGENT_GAIN * turn / dt_s))
+        cap = speed_cap(neighbours, dt_s)
+        # blocked (the cap takes most of the speed wanted): onto the tangent alone; a blend
+        # with the wanted turn could settle facing the neighbour, still (a deadlock)
+        w = w_t if cap < BLOCKED_SHARE * v else (1.0 - strength) * w + strength * w_t
+        return (min(v, cap), max(-w_max, min(w_max, w)))
     v = min(v, speed_cap(neighbours, dt_s))
-    w = (1.0 - strength) * w + strength * direction * w_max
     return (v, max(-w_max, min(w_max, w)))

@@ -21,9 +21,10 @@ best candidate of itself and its neighbours in election, by (higher election epo
 rank, lower id). A candidate that has supported itself for `settle_ticks` with nobody
 better in sight becomes leader of the election epoch. An election that has produced no live
 claim after `retry_ticks` (its candidate died, say) starts again one epoch higher. A robot
-that senses nobody at all, or that was not in formation when the leader was lost, starts no
-election for `lone_ticks` (it joins one a formed robot started): it is likely a straggler
-cut off while joining and heading back (agents.robot), not a part that needs its own leader.
+that senses nobody at all starts no election for `lone_ticks`; one that was not in
+formation when the leader was lost starts none at all (it joins one a formed robot
+started): it is likely a straggler cut off while joining and heading back (agents.robot),
+not a part that needs its own leader.
 """
 
 from __future__ import annotations
@@ -188,9 +189,13 @@ class LeaderView:
             if not self.had_claim and tick - self.first_tick < self.grace_ticks:
                 return Outcome(None, None, lead=False)
             assert self.lost_since is not None
-            if self.rank >= NO_RANK // 2 and tick - self.lost_since < self.lone_ticks:
+            if self.rank >= NO_RANK // 2 and (self.had_claim
+                                               or tick - self.lost_since < self.lone_ticks):
                 # not in formation: I may be a straggler cut off while joining. I join an
-                # election a formed robot started, but start none myself for a while
+                # election a formed robot started, but start none myself (one that never
+                # heard a leader at all stands after lone_ticks: a swarm without one). A
+                # straggler that led itself took the swarm over on meeting it again (its
+                # epoch was newer), in fault-free runs
                 self._join_better(tick, neighbours)
                 if not self.electing:
                     return Outcome(None, None, lead=False)

@@ -27,8 +27,10 @@ from agents.geometry import LEFT, NO_SIDE, RIGHT
 AHEAD_MARGIN_M = 0.25  # < l_d cos(pi/4) = 0.71 m, the along-track spacing of the V
 KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
-JOIN_BEYOND_M = 2.0  # a joining robot aims this far beyond its wing's tail ...
-JOIN_OUTSIDE_M = 1.0  # ... and this far outside the wing line
+JOIN_BEYOND_M = 3.0  # a joining robot aims this far beyond its wing's tail ...
+JOIN_OUTSIDE_M = 1.5  # ... and this far off the wing line, on the side it is on
+CORRIDOR_M = 1.5  # waiting robots keep this far off the line beyond the tail ...
+CORRIDOR_PUSH = 2.0  # ... pushed out by this many metres per metre inside it
 WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
 WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
@@ -150,21 +152,35 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
     """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
     wing's line, JOIN_BEYOND_M beyond the farthest robot of that wing it senses that is in
     formation (formed: tracking a chain of formed robots back to the leader), and
-    JOIN_OUTSIDE_M outside the line, so waiting robots neither crowd the free slot nor
-    drive through the wing."""
+    JOIN_OUTSIDE_M off the line on the side of it the robot is on, so waiting robots neither
+    crowd the free slot nor drive through the wing. A waiting robot inside the corridor the
+    wing will grow into (CORRIDOR_M either side of its line, from the tail to just past the
+    join point) is pushed out of it: a crowd of waiting robots on the wing's extension blocks the slots the next
+    joiners must reach (N = 51 jammed that way, docs/method.md)."""
     wd = wing_direction(leader_heading, side)
     ux, uy = math.cos(wd), math.sin(wd)
+    lx, ly = leader_offset
     tail = 0.0
     for s in neighbours:
         if (s.bc is None or s.bc.get("side") != side or s.bc.get("target", -1) < 0
                 or not s.bc.get("formed")):
             continue
         ox, oy = offset(s, own_heading)
-        tail = max(tail, (ox - leader_offset[0]) * ux + (oy - leader_offset[1]) * uy)
-    reach = tail + JOIN_BEYOND_M
+        tail = max(tail, (ox - lx) * ux + (oy - ly) * uy)
     out = wd - side * math.pi / 2.0  # perpendicular to the wing, away from the V's inside
-    jx = leader_offset[0] + reach * ux + JOIN_OUTSIDE_M * math.cos(out)
-    jy = leader_offset[1] + reach * uy + JOIN_OUTSIDE_M * math.sin(out)
+    nx, ny = math.cos(out), math.sin(out)
+    along_me = -lx * ux - ly * uy  # my position from the leader, along the wing ...
+    lat_me = -lx * nx - ly * ny  # ... and off its line (positive: outside the V)
+    off = 1.0 if lat_me >= 0.0 else -1.0
+    reach = tail + JOIN_BEYOND_M
+    lat = off * JOIN_OUTSIDE_M
+    near_tail = tail - CORRIDOR_M < along_me < reach + CORRIDOR_M  # robots far out on the
+    # line just come in: a corridor sweeping with a moving swarm would carry them away
+    if near_tail and abs(lat_me) < CORRIDOR_M:
+        lat = off * (JOIN_OUTSIDE_M + CORRIDOR_PUSH * (CORRIDOR_M - abs(lat_me)))
+        reach = along_me  # out sideways first, not along the corridor
+    jx = lx + reach * ux + lat * nx
+    jy = ly + reach * uy + lat * ny
     return _around_leader(leader_offset, leader_heading, side, (jx, jy))
 
 

@@ -19,7 +19,8 @@ from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
 from agents.geometry import L_D_M, NO_SIDE, phi_d_for_side, relative_error
 from agents.pid import IncrementalPid
-from agents.route import LEADER_SPEED_MPS, RouteFollower, straight_route
+from agents.route import (LEADER_SPEED_MPS, RouteFollower, point_at, route_length,
+                          straight_route)
 from agents.tuner import OnlineTuner, TrackState, TunerConfig
 from world.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
 
@@ -138,6 +139,8 @@ class Robot:
         self.vel_est = SlotVelocityEstimator()
         self.gains: np.ndarray | None = None
         self.route = RouteFollower(cfg.route, cfg.leader_speed_mps)
+        self.route_len_m = route_length(cfg.route)
+        self.dr_progress_m = 0.0  # the leader's progress as predicted while cut off
         self.last_heading: float | None = None
         self.last_error: tuple[float, float, float] | None = None
         self.reapproach = False
@@ -157,6 +160,7 @@ class Robot:
         seen = self._seen_held(inbox)
         tick = int(inbox["tick"])
         self.events = []
+        self.goal_bearing: float | None = None  # where this tick's command heads (own frame)
         if self.cfg.behaviour == "formation":
             if self.formed:
                 self.formed_tick = tick
@@ -177,7 +181,7 @@ class Robot:
             self._update_roles(view, seen, heading)
             v, w = self._follow(seen, heading)
         near = [(s.range_m, s.bearing_rad) for s in seen]
-        v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps)
+        v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing)
         self.pid.applied(v, w)
         if self.leader:
             self.route.integrate(v, heading, self.cfg.dt_s)
@@ -255,7 +259,7 @@ class Robot:
         elif src.role == "leader":
             self._set_leader_info(float(src.bc["heading"]), 1, int(src.bc["lseq"]), src.id)
             self.leader_offset = formation.offset(src, heading)
-            self.progress_m = float(src.bc["prog"])
+            self.progress_m = self.dr_progress_m = float(src.bc["prog"])
             if self.side == NO_SIDE:
                 self.side = formation.side_from_leader(src, heading, self.leader_heading)  # type: ignore[arg-type]
         else:
@@ -263,7 +267,7 @@ class Robot:
                                   int(src.bc["lseq"]), int(src.bc["lid"]))
             ox, oy = formation.offset(src, heading)
             self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
-            self.progress_m = float(src.bc["prog"])
+            self.progress_m = self.dr_progress_m = float(src.bc["prog"])
         if self.side == NO_SIDE and self.leader_heading is not None:
             ns = formation.nearest_with_side(seen)
             if ns is not None and ns.bc is not None:
@@ -275,11 +279,22 @@ class Robot:
 
     def _dead_reckon_leader(self) -> None:
         """No relay this tick: keep the last known leader offset, moved by my own last step
-        (the leader is assumed to stand still), so a cut-off robot heads back to it."""
+        and by the leader's predicted one: on along the route everyone knows, at its speed,
+        from the last progress heard, until the route ends. A cut-off robot thus heads for
+        where the swarm went, not where it was (robots left behind by a moving swarm kept
+        driving to an empty place and, alone there, led themselves)."""
         if self.leader_offset is not None and self.last_heading is not None:
             d = self.pid.v_prev * self.cfg.dt_s
-            self.leader_offset = (self.leader_offset[0] - d * math.cos(self.last_heading),
-                                  self.leader_offset[1] - d * math.sin(self.last_heading))
+            ox = self.leader_offset[0] - d * math.cos(self.last_heading)
+            oy = self.leader_offset[1] - d * math.sin(self.last_heading)
+            p0 = self.dr_progress_m
+            p1 = min(self.route_len_m, p0 + self.cfg.leader_speed_mps * self.cfg.dt_s)
+            if p1 > p0:
+                ax, ay, _ = point_at(self.cfg.route, p0)
+                bx, by, _ = point_at(self.cfg.route, p1)
+                ox, oy = ox + bx - ax, oy + by - ay
+            self.dr_progress_m = p1
+            self.leader_offset = (ox, oy)
 
     def _follow(self, seen: list[Seen], heading: float) -> tuple[float, float]:
         if self.cfg.behaviour == "flocking":
@@ -336,13 +351,18 @@ class Robot:
         self.last_error = e
         err = math.hypot(e[0], e[1])
         self.formed = err < FORMED_IN_M or (self.formed and err < FORMED_OUT_M)
+        self.goal_bearing = math.atan2(e[1], e[0])
         return self.pid.command(gains, e)
 
     def _needs_reapproach(self, e: tuple[float, float, float]) -> bool:
-        """Past a slot that stands still: the PID (v >= 0) could never get back to it."""
+        """Past a slot that stands still, or beside it: the PID (v >= 0) could never get
+        to it."""
         slow = (self.vel_est.samples >= VEL_WARMUP_SAMPLES
                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
-        stuck = slow and e[0] < -REAPPROACH_AHEAD_M
+        # past the slot, or off it to one side (a unicycle cannot move sideways; the PID
+        # then asks for no speed): either way a still slot is never reached by tracking
+        stuck = slow and (e[0] < -REAPPROACH_AHEAD_M
+                          or (not self.formed and abs(e[1]) > FORMED_IN_M))
         self.still_ticks = self.still_ticks + 1 if stuck else 0
         if not self.reapproach and self.still_ticks >= STILL_TICKS:
             self.reapproach = True
@@ -371,6 +391,7 @@ class Robot:
             self.pid.reset_history(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         err = math.atan2(py, px)
+        self.goal_bearing = err
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
         return (v, w)
@@ -390,6 +411,7 @@ class Robot:
         rx, ry = formation.waiting_repulsion(seen or [], heading)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
+        self.goal_bearing = err
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         speed = self.cfg.v_max_mps * min(1.0, math.hypot(px, py))
         return (speed * max(0.0, math.cos(err)), w)

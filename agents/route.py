@@ -47,6 +47,26 @@ def named_route(name: str) -> tuple[tuple[float, float], ...]:
     raise ValueError(f"unknown route {name!r}; choose one of {', '.join(ROUTE_NAMES)}")
 
 
+def point_at(waypoints: tuple[tuple[float, float], ...],
+             progress_m: float) -> tuple[float, float, int]:
+    """(x, y, index of the next waypoint) `progress_m` along the polyline; past its end:
+    the last waypoint and len(waypoints)."""
+    left = max(0.0, progress_m)
+    for i in range(1, len(waypoints)):
+        (ax, ay), (bx, by) = waypoints[i - 1], waypoints[i]
+        seg = math.hypot(bx - ax, by - ay)
+        if left <= seg:
+            f = 0.0 if seg == 0.0 else left / seg
+            return (ax + f * (bx - ax), ay + f * (by - ay), i)
+        left -= seg
+    return (waypoints[-1][0], waypoints[-1][1], len(waypoints))
+
+
+def route_length(waypoints: tuple[tuple[float, float], ...]) -> float:
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1])
+               for a, b in zip(waypoints, waypoints[1:], strict=False))
+
+
 @dataclass
 class RouteFollower:
     """Leader steering along a waypoint polyline from dead-reckoned odometry."""
@@ -94,18 +114,7 @@ class RouteFollower:
         is set to that route point, so I follow the rest of the route shifted to where I
         am, with the swarm, rather than driving back to the lost leader's line."""
         self.progress_m = max(0.0, progress_m)
-        left = self.progress_m
-        pts = self.waypoints
-        for i in range(1, len(pts)):
-            (ax, ay), (bx, by) = pts[i - 1], pts[i]
-            seg = math.hypot(bx - ax, by - ay)
-            if left <= seg:
-                f = 0.0 if seg == 0.0 else left / seg
-                self.x, self.y, self.index = ax + f * (bx - ax), ay + f * (by - ay), i
-                return
-            left -= seg
-        self.x, self.y = pts[-1]
-        self.index = len(pts)
+        self.x, self.y, self.index = point_at(self.waypoints, self.progress_m)
 
     def integrate(self, v: float, heading: float, dt_s: float) -> None:
         """Odometry: the same Euler step the world applies (eq. 1)."""

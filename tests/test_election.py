@@ -185,6 +185,25 @@ def test_a_lone_robot_waits_before_it_leads_itself() -> None:
     assert net.leaders() == {0, 2}  # ... but in the end it is a part, with its leader
 
 
+def test_stragglers_cut_off_never_lead_themselves() -> None:
+    """Robots that were not in formation when they lost the leader start no election, ever
+    (they head back; one that led itself took the swarm over when it met it again), but
+    join one a formed robot starts."""
+    from agents.election import NO_RANK
+
+    net = Net(4, line(4))
+    net.run(10)
+    for i in (2, 3):
+        net.views[i].rank = NO_RANK - 1  # not in formation
+    net.edges = {(0, 1)}  # 2 and 3 hear only each other now
+    net.edges |= {(2, 3)}
+    net.run(TIMEOUT_TICKS + SETTLE_TICKS + 3 * LONE_TICKS)
+    assert net.leaders() == {0}
+    net.views[3].rank = 5  # a formed robot among them (it was in formation before the cut)
+    net.run(TIMEOUT_TICKS + SETTLE_TICKS + 20)
+    assert net.leaders() == {0, 3}
+
+
 def test_epochs_saturate_at_the_wire_bound() -> None:
     from wire.messages import BC_SPEC
 

@@ -9,7 +9,6 @@ import numpy as np
 from world.sensing import is_connected
 
 AREA_M = 30.0  # side of the square the robots start in: the paper's figure (11 robots, 30 m x 30 m)
-LEADER_MARGIN_M = 5.0  # for N > 51 the square grows to keep the leader this far inside it
 MIN_START_GAP_M = 1.0  # robots start at least this far apart
 MAX_ATTEMPTS = 1000
 
@@ -24,9 +23,12 @@ def leader_start(n: int) -> tuple[float, float]:
 
 
 def area_for(n: int) -> float:
-    """Side of the start square: 30 m (the paper's figure) while the leader's start
-    ((N-1)/2, (N-1)/2) lies 5 m inside it, larger beyond (N > 51)."""
-    return max(AREA_M, (n - 1) / 2.0 + LEADER_MARGIN_M)
+    """Side of the start square: the paper's text says an N x N m area with the leader at
+    ((N-1)/2, (N-1)/2), its centre; its figure shows 11 robots in 30 m x 30 m. So 30 m (the
+    figure) up to N = 30 and N m (the text) above: for N = 51 the leader starts in the
+    middle of a 51 m square, not near a corner of a 30 m one (which put 49 of 50 followers
+    on one wing, docs/method.md)."""
+    return max(AREA_M, float(n))
 
 
 def place(
