@@ -31,6 +31,7 @@ JOIN_BEYOND_M = 3.0  # a joining robot aims this far beyond its wing's tail ...
 JOIN_OUTSIDE_M = 1.5  # ... and this far off the wing line, on the side it is on
 CORRIDOR_M = 1.5  # waiting robots keep this far off the line beyond the tail ...
 CORRIDOR_PUSH = 2.0  # ... pushed out by this many metres per metre inside it
+CORRIDOR_AHEAD_M = 6.0  # the corridor runs this far past the join point
 WAIT_SPACING_M = 2.0  # robots waiting to join keep about this far from each other ...
 WING_CLEARANCE_M = 1.2  # ... and this far from robots in the wing
 BESIDE_LEADER_M = 1.5  # robots coming from ahead pass the leader at twice this distance
@@ -148,19 +149,22 @@ def wing_direction(leader_heading: float, side: int) -> float:
 
 
 def join_point(leader_offset: tuple[float, float], leader_heading: float, side: int,
-               own_heading: float, neighbours: list[Seen]) -> tuple[float, float]:
+               own_heading: float, neighbours: list[Seen],
+               tail_hint_m: float = 0.0) -> tuple[float, float, bool]:
     """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
     wing's line, JOIN_BEYOND_M beyond the farthest robot of that wing it senses that is in
     formation (formed: tracking a chain of formed robots back to the leader), and
     JOIN_OUTSIDE_M off the line on the side of it the robot is on, so waiting robots neither
     crowd the free slot nor drive through the wing. A waiting robot inside the corridor the
     wing will grow into (CORRIDOR_M either side of its line, from the tail to just past the
-    join point) is pushed out of it: a crowd of waiting robots on the wing's extension blocks the slots the next
-    joiners must reach (N = 51 jammed that way, docs/method.md)."""
+    join point) is pushed out of it: a crowd of waiting robots on the wing's extension
+    blocks the slots the next joiners must reach (N = 51 jammed that way, docs/method.md).
+    `tail_hint_m`: how far out the tail is known to be (the relayed wing length) when it is
+    beyond my sensor range. Returns (x, y, pushed: inside that corridor)."""
     wd = wing_direction(leader_heading, side)
     ux, uy = math.cos(wd), math.sin(wd)
     lx, ly = leader_offset
-    tail = 0.0
+    tail = tail_hint_m
     for s in neighbours:
         if (s.bc is None or s.bc.get("side") != side or s.bc.get("target", -1) < 0
                 or not s.bc.get("formed")):
@@ -174,14 +178,29 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
     off = 1.0 if lat_me >= 0.0 else -1.0
     reach = tail + JOIN_BEYOND_M
     lat = off * JOIN_OUTSIDE_M
-    near_tail = tail - CORRIDOR_M < along_me < reach + CORRIDOR_M  # robots far out on the
-    # line just come in: a corridor sweeping with a moving swarm would carry them away
-    if near_tail and abs(lat_me) < CORRIDOR_M:
+    near_tail = tail - CORRIDOR_M < along_me < reach + CORRIDOR_AHEAD_M  # robots far out
+    # on the line just come in: a corridor sweeping with a moving swarm would carry them away
+    pushed = near_tail and abs(lat_me) < CORRIDOR_M
+    if pushed:
         lat = off * (JOIN_OUTSIDE_M + CORRIDOR_PUSH * (CORRIDOR_M - abs(lat_me)))
         reach = along_me  # out sideways first, not along the corridor
     jx = lx + reach * ux + lat * nx
     jy = ly + reach * uy + lat * ny
-    return _around_leader(leader_offset, leader_heading, side, (jx, jy))
+    gx, gy = _around_leader(leader_offset, leader_heading, side, (jx, jy))
+    return (gx, gy, pushed)
+
+
+def chain_behind(me: int, side: int, neighbours: list[Seen]) -> int:
+    """Longest `chain` broadcast by a formed robot of wing `side` that follows me: my
+    follower's count of the formed robots behind it (a count that flows back along each
+    wing to the leader, one hop per tick)."""
+    best = 0
+    for s in neighbours:
+        bc = s.bc
+        if (bc is not None and bc["target"] == me and bc["side"] == side and bc["formed"]
+                and bc["chain"] > best):
+            best = int(bc["chain"])
+    return best
 
 
 def waiting_repulsion(neighbours: list[Seen], own_heading: float) -> tuple[float, float]:

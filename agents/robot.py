@@ -17,10 +17,9 @@ import numpy as np
 from agents import avoidance, election, formation
 from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
-from agents.geometry import L_D_M, NO_SIDE, phi_d_for_side, relative_error
+from agents.geometry import L_D_M, LEFT, NO_SIDE, RIGHT, phi_d_for_side, relative_error
 from agents.pid import IncrementalPid
-from agents.route import (LEADER_SPEED_MPS, RouteFollower, point_at, route_length,
-                          straight_route)
+from agents.route import LEADER_SPEED_MPS, RouteFollower, point_at, route_length, straight_route
 from agents.tuner import OnlineTuner, TrackState, TunerConfig
 from world.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
 
@@ -152,6 +151,8 @@ class Robot:
         self.view = LeaderView(robot_id, leader)  # claims heard, elections (agents.election)
         self.events: list[str] = []  # what happened to my role this tick (telemetry)
         self.bc_heard: dict[int, tuple[int, dict[str, Any]]] = {}  # id -> (tick, last bc)
+        self.chain = 0  # formed robots of my wing from me outwards (0: not formed)
+        self.wings = (-1, -1)  # (left, right) wing lengths, counted by the leader, relayed
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
@@ -180,6 +181,8 @@ class Robot:
         else:
             self._update_roles(view, seen, heading)
             v, w = self._follow(seen, heading)
+        if self.cfg.behaviour == "formation":
+            self._count_wings(seen)
         near = [(s.range_m, s.bearing_rad) for s in seen]
         v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing)
         self.pid.applied(v, w)
@@ -258,6 +261,7 @@ class Robot:
             self._dead_reckon_leader()
         elif src.role == "leader":
             self._set_leader_info(float(src.bc["heading"]), 1, int(src.bc["lseq"]), src.id)
+            self.wings = (int(src.bc["wll"]), int(src.bc["wlr"]))
             self.leader_offset = formation.offset(src, heading)
             self.progress_m = self.dr_progress_m = float(src.bc["prog"])
             if self.side == NO_SIDE:
@@ -265,6 +269,7 @@ class Robot:
         else:
             self._set_leader_info(float(src.bc["lh"]), int(src.bc["hops"]) + 1,
                                   int(src.bc["lseq"]), int(src.bc["lid"]))
+            self.wings = (int(src.bc["wll"]), int(src.bc["wlr"]))
             ox, oy = formation.offset(src, heading)
             self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
             self.progress_m = self.dr_progress_m = float(src.bc["prog"])
@@ -272,6 +277,16 @@ class Robot:
             ns = formation.nearest_with_side(seen)
             if ns is not None and ns.bc is not None:
                 self.side = int(ns.bc["side"])
+
+    def _count_wings(self, seen: list[Seen]) -> None:
+        """The wing lengths, counted back along each wing (formation.chain_behind): the
+        leader's are its two wings', a formed follower's is 1 + its follower's."""
+        if self.leader:
+            self.chain = 0
+            self.wings = (formation.chain_behind(self.id, LEFT, seen),
+                          formation.chain_behind(self.id, RIGHT, seen))
+        else:
+            self.chain = 1 + formation.chain_behind(self.id, self.side, seen) if self.formed else 0
 
     def _set_leader_info(self, lh: float, hops: int, lseq: int, lid: int) -> None:
         self.leader_heading = self.last_known_lh = lh
@@ -406,9 +421,11 @@ class Robot:
         self.formed = False
         if leader_heading is None or self.side == NO_SIDE or self.leader_offset is None:
             return (0.0, 0.0)
-        px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
-                                      seen or [])
-        rx, ry = formation.waiting_repulsion(seen or [], heading)
+        seen = seen or []
+        wl = self.wings[0 if self.side == LEFT else 1]
+        px, py, _ = formation.join_point(self.leader_offset, leader_heading, self.side,
+                                              heading, seen, max(0.0, (wl - 1) * self.cfg.l_d_m))
+        rx, ry = formation.waiting_repulsion(seen, heading)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
         self.goal_bearing = err
@@ -443,6 +460,9 @@ class Robot:
             "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
             "lid": -1 if self.leader_heading is None else self.lid,
             **self.view.broadcast_fields(),
+            "chain": self.chain,
+            "wll": self.wings[0],
+            "wlr": self.wings[1],
         }
         return {"id": self.id, "seq": self.seq, "tick": tick, "cmd": [v, w], "bc": bc,
                 "tel": tel}

@@ -51,7 +51,8 @@ FAKE_EPOCH = 2**31 - 2**20
 def spoof_outbox(target: int, tick: int, heading: float, seq: int) -> bytes:
     bc = {"role": "leader", "heading": heading, "side": 0, "lh": heading, "lseq": FAKE_LSEQ,
           "hops": 0, "target": -1, "tdist": -1.0, "prog": 0.0, "formed": True, "lx": 0.0,
-          "ly": 0.0, "epoch": FAKE_EPOCH, "lid": target, "cand": -1, "crank": -1}
+          "ly": 0.0, "epoch": FAKE_EPOCH, "lid": target, "cand": -1, "crank": -1,
+          "chain": 0, "wll": -1, "wlr": -1}
     tel = {"e": None, "gains": None, "fbest": None, "fmean": None}
     return encode(outbox_message({"id": target, "seq": seq, "tick": tick,
                                   "cmd": [V_MAX_MPS, W_MAX_RPS], "bc": bc, "tel": tel}))

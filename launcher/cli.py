@@ -383,6 +383,16 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         run_experiment,
     )
 
+    if args.name == "faults":  # the fault suite (launcher/faultexp.py), seeds 1..runs
+        if args.sizes not in (None, (11,)) or args.steps or args.replot:
+            sys.stderr.write("launcher: error: experiment faults runs its own scenarios "
+                             "(N = 11): --sizes, --steps and --replot do not apply\n")
+            return 2
+        args.seeds = tuple(range(1, (args.runs or DEFAULT_RUNS["faults"]) + 1))
+        args.only = None
+        args.jobs = args.jobs or 1
+        args.out = args.out or Path("runs") / "experiment-faults"
+        return cmd_faults(args)
     if args.name == "baselines" and args.engine == "distributed":
         sys.stderr.write("launcher: error: baselines runs in-process only (fixed gain sets "
                          "are not passed to robot processes)\n")

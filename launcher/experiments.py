@@ -1,7 +1,9 @@
 """The paper's experiments and the baselines, one command each (docs/results.md).
 
-    launcher experiment formation|uturn|scalability|baselines [--out DIR] [--runs R]
+    launcher experiment formation|uturn|scalability|baselines|faults [--out DIR] [--runs R]
         [--sizes 5,11] [--jobs J] [--engine inprocess|distributed] [--steps S]
+
+(`faults` is the fault suite of `launcher faults`, N = 11, seeds 1..R: docs/faults.md.)
 
 An experiment is a list of `RunSpec`s (one run each: size, seed, route, controller), run in
 a process pool (in-process engine) or one `launcher spawn` subprocess at a time per job
@@ -32,14 +34,15 @@ import numpy as np
 
 from agents.robot import NAIVE_FIXED_GAINS, make_config
 from launcher.progress import Progress
+from world.faults import FaultPlan
 
-EXPERIMENTS = ("formation", "uturn", "scalability", "baselines")
+EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults")
 ENGINES = ("inprocess", "distributed")
 DT_S = 0.1  # control step of every run (world.kinematics.DT_S)
 PAPER_SIZES = (5, 7, 9, 11, 13, 15, 17, 19, 21, 31, 41, 51)  # section V.D
 DEFAULT_SIZES = {"formation": (11,), "uturn": (11,), "scalability": PAPER_SIZES,
-                 "baselines": (11, 21)}
-DEFAULT_RUNS = {"formation": 10, "uturn": 10, "scalability": 10, "baselines": 5}
+                 "baselines": (11, 21), "faults": (11,)}
+DEFAULT_RUNS = {"formation": 10, "uturn": 10, "scalability": 10, "baselines": 5, "faults": 3}
 SERIES_EVERY_STEPS = 10  # series.csv keeps one sample per second of simulated time
 CONVERGED_M = 0.1  # world.metrics.CONVERGED_ERROR_M: "formed" for the transient metrics
 
@@ -78,16 +81,50 @@ def steps_for(n: int, route: str) -> int:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A row family of the baselines table. `faults` is reserved for the robots-added-or-
-    removed scenarios (a scenario file for the in-process engine, not there yet)."""
+    """A row family of the baselines table: a route and, for the scenarios that change the
+    swarm under the controller, a fault plan (`scenario_plan`)."""
 
     name: str
     route: str
-    faults: str | None = None
+    faults: str = ""
 
 
 BASELINE_SCENARIOS = (Scenario("straight", "straight"),
-                      Scenario("U-turn (route turns under the swarm)", "uturn"))
+                      Scenario("U-turn (route turns under the swarm)", "uturn"),
+                      Scenario("robots removed (3 followers crash, taken out)", "straight",
+                               "removed"),
+                      Scenario("robots added (3 join late)", "straight", "added"))
+CHANGED = 3  # robots removed or added by the scenarios that change the swarm
+
+
+def change_step(n: int) -> int:
+    """When the swarm changes: 30 s before a plain run of N would end, once it has formed."""
+    return steps_for(n, "straight") - 300
+
+
+def scenario_plan(name: str, n: int) -> FaultPlan:
+    """"removed": followers 1..3 crash at change_step and their bodies are taken out (the
+    wing re-forms round the gaps); "added": the last 3 robots stand still and silent from
+    the start (held, like robots not yet switched on; their bodies are there) and join at
+    change_step. Both as in `launcher simulate --scenario` (world.faults)."""
+    from world.faults import Crash, Pause
+
+    ids = tuple(range(1, 1 + CHANGED)) if name == "removed" else tuple(range(n - CHANGED, n))
+    if name == "removed":
+        return FaultPlan((Crash(change_step(n), ids, remove=True),))
+    if name == "added":
+        return FaultPlan((Pause(0, ids, until=change_step(n)),))
+    raise ValueError(f"unknown scenario change {name!r}")
+
+
+def scenario_toml(name: str, n: int) -> str:
+    """The same plan as a scenario file, for `launcher spawn --scenario`."""
+    f = scenario_plan(name, n).faults[0]
+    ids = ", ".join(map(str, f.ids))  # type: ignore[union-attr]
+    if name == "removed":
+        return f'[[fault]]\nkind = "crash"\nids = [{ids}]\nstep = {f.step}\nremove = true\n'
+    return (f'[[fault]]\nkind = "pause"\nids = [{ids}]\nstep = {f.step}\n'
+            f'until = {f.until}\n')  # type: ignore[union-attr]
 
 
 @dataclass(frozen=True)
@@ -101,10 +138,12 @@ class RunSpec:
     controller: str = "bso"
     engine: str = "inprocess"
     keep: bool = False  # keep the run's full outputs (DIR/runs/<tag>) for the figures
+    faults: str = ""  # a scenario_plan name, or "" for none
 
     @property
     def tag(self) -> str:
-        return f"{self.route}-{self.controller}-n{self.n}-s{self.seed}"
+        change = f"-{self.faults}" if self.faults else ""
+        return f"{self.route}{change}-{self.controller}-n{self.n}-s{self.seed}"
 
     @property
     def cost(self) -> int:
@@ -147,7 +186,12 @@ def plan(cfg: ExperimentConfig) -> list[RunSpec]:
     for sc in BASELINE_SCENARIOS:
         for n in cfg.sizes:
             for ctrl in CONTROLLERS:
-                out += [spec(sc.name, n, s, sc.route, ctrl, False) for s in seeds]
+                if sc.faults:  # 50 s more after the change, to re-form
+                    out += [replace(spec(sc.name, n, s, sc.route, ctrl, False),
+                                    faults=sc.faults, steps=cfg.steps or change_step(n) + 800)
+                            for s in seeds]
+                else:
+                    out += [spec(sc.name, n, s, sc.route, ctrl, False) for s in seeds]
     return out
 
 
@@ -178,12 +222,14 @@ def _row(spec: RunSpec, run_dir: Path, times: tuple[float, float],
             tracked.append(e)
             strict.append(e if int(r["untracked"]) == 0 else math.nan)
     conv = s.get("convergence_step")
+    faults = s.get("faults") or [{}]
     return {
         **{k: v for k, v in asdict(spec).items() if k != "keep"},
         "mean_error_m": s.get("mean_error_m"), "convergence_step": conv,
         "convergence_s": None if conv is None else round(conv * DT_S, 3),
         "valid_v": bool(s.get("valid_v")), "min_separation_m": s.get("min_separation_m"),
         "final_untracked": s.get("final_untracked"), **_transients(strict),
+        "recovery_s": faults[0].get("recovery_s"),  # the change's, for the scenarios with one
         "wall_s": times[0], "cpu_s": times[1], "run_dir": str(run_dir) if kept else "",
         "series": tracked[::SERIES_EVERY_STEPS],  # mean over the followers tracking someone
     }
@@ -204,8 +250,10 @@ def run_inprocess_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
     rc = make_config(spec.route, "formation", tuning)
     if gains is not None:
         rc = replace(rc, fixed_gains=gains)
+    plan = scenario_plan(spec.faults, spec.n) if spec.faults else None
     t0, c0 = time.perf_counter(), _cpu_s()
-    run_inprocess(RunConfig(spec.n, spec.steps, spec.seed, spec.route, robot=rc), run_dir)
+    run_inprocess(RunConfig(spec.n, spec.steps, spec.seed, spec.route, robot=rc), run_dir,
+                  plan=plan)
     return time.perf_counter() - t0, _cpu_s() - c0
 
 
@@ -217,6 +265,10 @@ def run_distributed_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
     argv = [sys.executable, "-m", "launcher.cli", "spawn", "--n", str(spec.n), "--steps",
             str(spec.steps), "--seed", str(spec.seed), "--route", spec.route, "--tuning",
             tuning, "--out", str(run_dir), "--quiet", "--no-record"]
+    if spec.faults:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "scenario.toml").write_text(scenario_toml(spec.faults, spec.n))
+        argv += ["--scenario", str(run_dir / "scenario.toml")]
     t0, c0 = time.perf_counter(), _cpu_s()
     p = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
     if p.returncode != 0 or not (run_dir / "summary.json").exists():
@@ -286,6 +338,8 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                   if r["peak_after_formed_m"] is not None])
         tails = [r["mean_error_m"] for r in rs if r["mean_error_m"] is not None]
         seps = [r["min_separation_m"] for r in rs if r["min_separation_m"] is not None]
+        rec, rec_sd = _mean_sd([r["recovery_s"] for r in rs if r.get("recovery_s") is not None])
+        n_rec = sum(r.get("recovery_s") is not None for r in rs)
         table.append({
             "scenario": scenario, "n": n, "controller": ctrl, "engine": engine,
             "steps": rs[0]["steps"], "runs": len(rs), "converged": len(ok),
@@ -293,6 +347,7 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "final_error_all_m": float(np.median(tails)) if tails else None,
             "peak_after_formed_m": peak, "peak_sd_m": peak_sd,
             "min_separation_m": min(seps) if seps else None,
+            "recovery_s": rec, "recovery_sd_s": rec_sd, "recovered": n_rec,
             "wall_s": float(np.mean([r["wall_s"] for r in rs])),
             "cpu_s": float(np.mean([r["cpu_s"] for r in rs])),
         })
@@ -307,6 +362,7 @@ def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
     head = ["scenario", "N", *(["controller"] if with_controller else []), "engine", "steps",
             "converged", "error after convergence (m)", "convergence time (s)",
             "median final error, all runs (m)", "peak error once formed (m)",
+            *(["recovery after the change (s)"] if with_controller else []),
             "min separation (m)", "CPU per run (s)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for t in table:
@@ -317,9 +373,18 @@ def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
                  *([CONTROLLER_LABELS[t["controller"]]] if with_controller else []),
                  t["engine"], str(t["steps"]), f"{t['converged']}/{t['runs']}", err, conv,
                  _f(t["final_error_all_m"], ".4f"), _f(t["peak_after_formed_m"], ".3f"),
+                 *([_recovery(t)] if with_controller else []),
                  _f(t["min_separation_m"], ".3f"), _f(t["cpu_s"], ".1f")]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _recovery(t: dict[str, Any]) -> str:
+    """Mean ± sd of the recovery times, with how many runs recovered (error back under
+    0.1 m for good after the change, world.faultmetrics)."""
+    if t.get("recovery_s") is None:
+        return "-"
+    return f"{t['recovery_s']:.1f} ± {t['recovery_sd_s']:.1f} ({t['recovered']}/{t['runs']})"
 
 
 def _csv_value(v: Any) -> Any:
@@ -369,7 +434,7 @@ def load_rows(out: Path) -> list[dict[str, Any]]:
     """The rows of runs.csv and series.csv, typed as `run_one` returns them."""
     ints = ("n", "steps", "seed", "convergence_step", "final_untracked", "first_formed_step")
     floats = ("mean_error_m", "convergence_s", "min_separation_m", "peak_after_formed_m",
-              "mean_after_formed_m", "wall_s", "cpu_s")
+              "mean_after_formed_m", "wall_s", "cpu_s", "recovery_s")
     rows = []
     with open(out / "runs.csv") as f:
         for r in csv.DictReader(f):
@@ -377,7 +442,7 @@ def load_rows(out: Path) -> list[dict[str, Any]]:
             for k in ints:
                 row[k] = None if r[k] == "" else int(r[k])
             for k in floats:
-                row[k] = None if r[k] == "" else float(r[k])
+                row[k] = None if r.get(k, "") == "" else float(r[k])
             row["valid_v"] = r["valid_v"] == "True"
             row["series"] = []
             rows.append(row)

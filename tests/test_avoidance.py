@@ -65,7 +65,7 @@ def test_no_step_brings_a_robot_inside_the_safe_distance(
     """From at least d_s + margin, one step of the capped command never ends closer than
     d_s to a standing neighbour (the robot moves along its heading, eq. 1)."""
     v2, w2 = apply(v, w, near, DT, W_MAX, goal)
-    assert 0.0 <= v2 and abs(w2) <= W_MAX
+    assert v2 >= 0.0 and abs(w2) <= W_MAX
     for r, b in near:
         nx, ny = r * math.cos(b) - v2 * DT, r * math.sin(b)
         assert math.hypot(nx, ny) >= SAFE_DISTANCE_M

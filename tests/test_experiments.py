@@ -12,7 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from launcher.experiments import CONTROLLERS, PAPER_SIZES, ExperimentConfig, plan, steps_for
+from launcher.experiments import (
+    CONTROLLERS,
+    PAPER_SIZES,
+    ExperimentConfig,
+    change_step,
+    plan,
+    scenario_plan,
+    scenario_toml,
+    steps_for,
+)
 
 
 def test_reduced_scalability_sweep(tmp_path: Path) -> None:
@@ -63,8 +72,25 @@ def test_plans() -> None:
     assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}
     bl = plan(cfg("baselines", (11,), runs=2))
     assert {s.controller for s in bl} == set(CONTROLLERS)
-    assert len(bl) == 2 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
+    assert len(bl) == 4 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
     assert {s.route for s in bl} == {"straight", "uturn"}
+    changed = [s for s in bl if s.faults]
+    assert {s.faults for s in changed} == {"removed", "added"}
+    assert all(s.steps == change_step(11) + 800 for s in changed)
+
+
+def test_the_swarm_changing_scenarios() -> None:
+    from world.faults import Crash, Pause
+
+    (gone,) = scenario_plan("removed", 11).faults
+    assert isinstance(gone, Crash) and gone.ids == (1, 2, 3) and gone.remove
+    assert gone.step == change_step(11) == 700
+    (late,) = scenario_plan("added", 11).faults
+    assert isinstance(late, Pause) and late.ids == (8, 9, 10) and late.step == 0
+    assert late.until == 700
+    assert "remove = true" in scenario_toml("removed", 11)
+    with pytest.raises(ValueError, match="unknown scenario change"):
+        scenario_plan("grown", 11)
 
 
 @pytest.mark.parametrize("args,needle", [
@@ -73,6 +99,7 @@ def test_plans() -> None:
     (["scalability", "--sizes", "1"], "--sizes must be in [2, 1000]"),
     (["scalability", "--runs", "0"], "--runs must be in [1, 1000]"),
     (["scalability", "--engine", "cloud"], "invalid choice: 'cloud'"),
+    (["faults", "--sizes", "5"], "experiment faults runs its own scenarios"),
     (["baselines", "--engine", "distributed"], "baselines runs in-process only"),
     (["formation", "--jobs", "-2"], "--jobs must be in [1, 256]"),
 ])

@@ -13,7 +13,8 @@ def bc(side: int, target: int = -1, tdist: float = -1.0, role: str = "follower",
        formed: bool = True) -> dict:  # type: ignore[type-arg]
     return {"role": role, "heading": NORTH, "side": side, "lh": NORTH, "lseq": 1, "hops": 1,
             "target": target, "tdist": tdist, "prog": 0.0, "formed": formed, "lx": 0.0,
-            "ly": 0.0, "epoch": 0, "lid": 0, "cand": -1, "crank": -1}
+            "ly": 0.0, "epoch": 0, "lid": 0, "cand": -1, "crank": -1,
+            "chain": 0, "wll": -1, "wlr": -1}
 
 
 def seen_at(i: int, dx: float, dy: float, b: dict, heading: float = NORTH) -> Seen:  # type: ignore[type-arg]
@@ -67,3 +68,15 @@ def test_convergence_step() -> None:
     assert convergence_step([1.0, 0.5, 0.05, 0.2, 0.05, 0.04]) == 4
     assert convergence_step([0.05, float("nan"), 0.05]) == 2
     assert convergence_step([1.0, 0.5]) is None
+
+
+def test_wing_lengths_flow_back_along_each_wing() -> None:
+    from agents.formation import chain_behind
+
+    behind = {**bc(LEFT, target=7), "chain": 4}  # a formed left robot following me (7)
+    other = {**bc(LEFT, target=3), "chain": 9}  # follows someone else
+    unformed = {**bc(LEFT, target=7, formed=False), "chain": 0}
+    seen = [seen_at(1, 0.0, -1.0, behind), seen_at(2, 1.0, -1.0, other),
+            seen_at(5, -1.0, -1.0, unformed)]
+    assert chain_behind(7, LEFT, seen) == 4
+    assert chain_behind(7, RIGHT, seen) == 0

@@ -21,7 +21,8 @@ from wire.messages import (
 def bcast(**over):  # type: ignore[no-untyped-def]
     bc = {"role": "follower", "heading": 0.5, "side": 1, "lh": 1.2, "lseq": 10, "hops": 2,
           "target": 3, "tdist": 1.1, "prog": 2.0, "formed": True, "lx": 1.0, "ly": -2.0,
-          "epoch": 0, "lid": 0, "cand": -1, "crank": -1}
+          "epoch": 0, "lid": 0, "cand": -1, "crank": -1,
+          "chain": 0, "wll": -1, "wlr": -1}
     bc.update(over)
     return bc
 

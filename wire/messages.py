@@ -14,7 +14,9 @@ broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|
             "formed": bool, tracking its slot closely (the leader: always),
             "epoch": leadership epoch of the claim held or relayed, "lid": that leader's id
             (-1 none), "cand", "crank": candidate supported in an election and its rank
-            (-1 both outside an election)}
+            (-1 both outside an election), "chain": formed robots of my wing from me
+            outwards, me included (0 if not formed), "wll", "wlr": the leader's left and
+            right wing lengths as relayed (-1 unknown)}
 (docs/protocol.md has every field).
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
@@ -114,6 +116,9 @@ BC_SPEC: dict[str, tuple[str, float, float]] = {
     "lid": ("i", -1, MAX_ID),
     "cand": ("i", -1, MAX_ID),
     "crank": ("i", -1, MAX_ROBOTS),
+    "chain": ("i", 0, MAX_ROBOTS),
+    "wll": ("i", -1, MAX_ROBOTS),
+    "wlr": ("i", -1, MAX_ROBOTS),
 }
 _BC_KEYS = frozenset(BC_SPEC)
 
