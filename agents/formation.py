@@ -28,7 +28,7 @@ AHEAD_MARGIN_M = 0.25  # < l_d cos(pi/4) = 0.71 m, the along-track spacing of th
 KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
 JOIN_BEYOND_M = 3.0  # a joining robot aims this far beyond its wing's tail ...
-JOIN_OUTSIDE_M = 1.5  # ... and this far off the wing line, on the side it is on
+JOIN_OUTSIDE_M = 2.0  # ... and this far off the wing line, on the side it is on
 CORRIDOR_M = 1.5  # waiting robots keep this far off the line beyond the tail ...
 CORRIDOR_PUSH = 2.0  # ... pushed out by this many metres per metre inside it
 CORRIDOR_AHEAD_M = 6.0  # the corridor runs this far past the join point
@@ -181,9 +181,9 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
     near_tail = tail - CORRIDOR_M < along_me < reach + CORRIDOR_AHEAD_M  # robots far out
     # on the line just come in: a corridor sweeping with a moving swarm would carry them away
     pushed = near_tail and abs(lat_me) < CORRIDOR_M
-    if pushed:
+    if pushed:  # out of it, on towards the join point (which lies outside it: a goal on
+        # the corridor's edge held robots there, still, at N = 51)
         lat = off * (JOIN_OUTSIDE_M + CORRIDOR_PUSH * (CORRIDOR_M - abs(lat_me)))
-        reach = along_me  # out sideways first, not along the corridor
     jx = lx + reach * ux + lat * nx
     jy = ly + reach * uy + lat * ny
     gx, gy = _around_leader(leader_offset, leader_heading, side, (jx, jy))

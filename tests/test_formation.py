@@ -2,6 +2,9 @@
 
 import math
 
+from hypothesis import example, given
+from hypothesis import strategies as st
+
 from agents.formation import Seen, select_target, side_from_leader
 from agents.geometry import LEFT, RIGHT
 from world.metrics import convergence_step, v_problems
@@ -80,3 +83,34 @@ def test_wing_lengths_flow_back_along_each_wing() -> None:
             seen_at(5, -1.0, -1.0, unformed)]
     assert chain_behind(7, LEFT, seen) == 4
     assert chain_behind(7, RIGHT, seen) == 0
+
+
+@example(along_m=8.0, lat_m=1.5 - 1e-6, side=RIGHT, own=0.0)  # on the corridor's edge
+@given(along_m=st.floats(-3.0, 30.0), lat_m=st.floats(-6.0, 6.0),
+       side=st.sampled_from([LEFT, RIGHT]), own=st.floats(-math.pi, math.pi))
+def test_the_join_point_lies_outside_the_corridor_and_is_never_where_i_stand(
+        along_m: float, lat_m: float, side: int, own: float) -> None:
+    """A waiting robot anywhere behind the leader (no formed robot sensed: the tail is the
+    leader) heads for a point off the wing line by at least the corridor's half-width, and
+    is never told to stay where it is (a goal on the corridor's edge held robots still)."""
+    from agents.formation import (
+        CORRIDOR_M,
+        JOIN_BEYOND_M,
+        JOIN_OUTSIDE_M,
+        join_point,
+        wing_direction,
+    )
+
+    lh = NORTH
+    wd = wing_direction(lh, side)
+    out = wd - side * math.pi / 2.0
+    me = (along_m * math.cos(wd) + lat_m * math.cos(out),
+          along_m * math.sin(wd) + lat_m * math.sin(out))  # from the leader
+    if me[1] > -2.0:  # ahead of or beside the leader: the way round it applies instead
+        return
+    gx, gy, _ = join_point((-me[0], -me[1]), lh, side, own, [])
+    jx, jy = me[0] + gx, me[1] + gy  # the goal, from the leader
+    lat = jx * math.cos(out) + jy * math.sin(out)
+    assert abs(lat) >= min(CORRIDOR_M, JOIN_OUTSIDE_M) - 1e-9
+    assert math.hypot(gx, gy) > 0.1 or math.isclose(
+        jx * math.cos(wd) + jy * math.sin(wd), JOIN_BEYOND_M, abs_tol=0.2)
