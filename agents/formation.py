@@ -6,14 +6,14 @@
 3. A robot that cannot sense the leader copies the side of the nearest robot that has one and
    relays the leader heading of the neighbour fewest hops from the leader (hops + 1).
 4. Each robot follows the closest robot "in front on the inner side": the leader or a robot of
-   its own wing that is already in formation ("formed": tracking its own slot closely), ahead
-   of it along the leader heading by more than AHEAD_MARGIN_M, and that no closer robot of
-   its wing already follows ("taken": a neighbour of the same wing broadcasts that target
-   with a smaller distance). The V thus grows from the leader outwards, one slot at a time
+   its own wing that is already in formation ("formed": tracking its own slot closely),
+   nearer the leader along the wing's line by more than AHEAD_MARGIN_M, and that no closer
+   robot of its wing already follows ("taken": a neighbour of the same wing broadcasts that
+   target with a smaller distance). The V thus grows from the leader outwards, one slot at a time
    per wing tail, instead of robots chasing each other far from it.
 
 Why this is a V (docs/method.md): a wing's robots only follow the leader or robots strictly
-ahead of them along one direction, so follow edges cannot form a cycle; the taken rule leaves
+nearer the leader along one direction (the wing's line), so follow edges cannot form a cycle; the taken rule leaves
 at most one follower per target and wing once claims are visible, so each wing is a chain.
 """
 
@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 from agents.geometry import LEFT, NO_SIDE, RIGHT
 
-AHEAD_MARGIN_M = 0.25  # < l_d cos(pi/4) = 0.71 m, the along-track spacing of the V
+AHEAD_MARGIN_M = 0.25  # < l_d = 1 m, the spacing of the V along a wing
 KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)
 SWITCH_HYSTERESIS_M = 0.3  # a closer candidate must be this much closer to replace the target
 JOIN_BEYOND_M = 3.0  # a joining robot aims this far beyond its wing's tail ...
@@ -123,12 +123,17 @@ def select_target(
     """Step 4 of the cascade: the target to follow, or None (`Robot._untracked` then)."""
     if side not in (LEFT, RIGHT):
         return None
+    # "ahead" is towards the leader along my wing's line (front-left for the right wing,
+    # front-right for the left: the paper's top-left / top-right). Measured along the
+    # leader's heading instead, robots waiting just outside the wing stood level with its
+    # tail and could not take it for seconds after each join (N = 51)
+    toward_leader = wing_direction(leader_heading, side) + math.pi
     ahead = [
         s for s in neighbours
         if s.bc is not None
         and (s.role == "leader" or (s.bc.get("side") == side
                                     and (s.bc.get("formed") or s.id == current)))
-        and along(s, own_heading, leader_heading) > (
+        and along(s, own_heading, toward_leader) > (
             KEEP_AHEAD_M if s.id == current else AHEAD_MARGIN_M)
     ]
     claims = claims_of(me, side, neighbours) if ahead else {}

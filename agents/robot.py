@@ -37,6 +37,7 @@ REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slo
 REAPPROACH_DONE_M = 0.15
 REAPPROACH_NEAR_M = 0.4  # once there, it stays "there" within this (while turning)
 REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the slot heading
+ROUTE_END_M = 0.1  # progress this close to the route's length: the route is over
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
@@ -369,6 +370,11 @@ class Robot:
         self.goal_bearing = math.atan2(e[1], e[0])
         return self.pid.command(gains, e)
 
+    def route_over(self) -> bool:
+        """The leader's relayed progress is at the route's end (within its stopping
+        tolerance): the swarm stands still."""
+        return self.progress_m >= self.route_len_m - ROUTE_END_M
+
     def _needs_reapproach(self, e: tuple[float, float, float]) -> bool:
         """Past a slot that stands still, or beside it: the PID (v >= 0) could never get
         to it."""
@@ -380,6 +386,12 @@ class Robot:
                           or (not self.formed and abs(e[1]) > FORMED_IN_M))
         self.still_ticks = self.still_ticks + 1 if stuck else 0
         if not self.reapproach and self.still_ticks >= STILL_TICKS:
+            self.reapproach = True
+        if (not self.reapproach and not self.formed and self.route_over()
+                and (e[0] < -REAPPROACH_AHEAD_M or abs(e[1]) > FORMED_IN_M)):
+            # the route is over, so every slot stands still: a joiner whose new slot lies
+            # behind or beside it goes round at once (waiting 4 s to see the slot is still
+            # made each join at N = 51 that much slower)
             self.reapproach = True
         return self.reapproach
 
