@@ -13,8 +13,9 @@
    per wing tail, instead of robots chasing each other far from it.
 
 Why this is a V (docs/method.md): a wing's robots only follow the leader or robots strictly
-nearer the leader along one direction (the wing's line), so follow edges cannot form a cycle; the taken rule leaves
-at most one follower per target and wing once claims are visible, so each wing is a chain.
+nearer the leader along one direction (the wing's line), so follow edges cannot form a
+cycle; the taken rule leaves at most one follower per target and wing once claims are
+visible, so each wing is a chain.
 """
 
 from __future__ import annotations
