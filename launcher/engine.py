@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +36,19 @@ class RunConfig:
     route: str = "straight"
     world: WorldConfig | None = None
     robot: RobotConfig = field(default_factory=RobotConfig)
+
+    def __post_init__(self) -> None:
+        """`route` names the robots' route: a default robot config takes it; an explicit one
+        must have it (RunConfig(n, s, k, "uturn") once ran the straight route silently)."""
+        from agents.route import named_route
+
+        want = named_route(self.route)
+        if self.robot.route != want:
+            if self.robot == RobotConfig():
+                object.__setattr__(self, "robot", replace(self.robot, route=want))
+            else:
+                raise ValueError(f"RunConfig route {self.route!r} differs from the robot "
+                                 "config's route")
 
     def world_config(self) -> WorldConfig:
         return self.world or WorldConfig(n_robots=self.n_robots, dt_s=self.robot.dt_s)

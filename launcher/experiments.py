@@ -66,17 +66,20 @@ CONTROLLER_LABELS = {"bso": "BSO-OS online (paper)", "pso": "PSO online",
 
 def steps_for(n: int, route: str) -> int:
     """Steps per run, growing with N so runs can converge (measured convergence, straight
-    route, seed 1: N = 11 at step 472, 21 at 473-718, 31 at 546, 41 at 2585). The straight
-    route takes ~85 s (850 steps); the U-turn ~170 s and converges again after the turn."""
+    route, seeds 1-6: N = 11 at steps 392-491, 21 at 619-789, 51 at 1100-3320 for five of
+    six). The straight route takes ~85 s (850 steps); the U-turn ~170 s and converges again
+    after the turn."""
     if route == "uturn":
-        return 2500 if n <= 21 else 3500
+        return 2500 if n <= 21 else 4500
     if n <= 11:
         return 1000
     if n <= 21:
         return 1500
     if n <= 31:
         return 2000
-    return 3000
+    if n <= 41:
+        return 3000
+    return 4000
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ from agents.route import named_route
 from agents.tuner import GainBounds
 from launcher.engine import RunConfig, run_inprocess
 
-STEPS = {("straight", 5): 1000, ("straight", 21): 1500, ("straight", 51): 3000,
-         ("uturn", 5): 2500, ("uturn", 21): 2500, ("uturn", 51): 3500}
+STEPS = {("straight", 5): 1000, ("straight", 21): 1500, ("straight", 51): 4000,
+         ("uturn", 5): 2500, ("uturn", 21): 2500, ("uturn", 51): 4500}  # = experiments.steps_for
 SEARCH_SEEDS = (101, 102)
 
 

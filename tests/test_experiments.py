@@ -66,7 +66,8 @@ def test_plans() -> None:
     sc = plan(cfg("scalability", PAPER_SIZES))
     assert len(sc) == 120 and [s for s in sc if s.keep] == [s for s in sc
                                                            if s.n == 51 and s.seed == 1]
-    assert [steps_for(n, "straight") for n in (5, 21, 31, 51)] == [1000, 1500, 2000, 3000]
+    assert [steps_for(n, "straight") for n in (5, 21, 31, 41, 51)] == [1000, 1500, 2000, 3000,
+                                                                        4000]
     fo = plan(cfg("formation", (11,)))
     assert {s.route for s in fo} == {"straight"} and sum(s.keep for s in fo) == 1
     assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}

@@ -40,4 +40,7 @@ def test_placement(n: int) -> None:
     assert np.allclose(poses[0, :2], [(n - 1) / 2, (n - 1) / 2])
     assert min_separation(poses) >= 1.0
     assert is_connected(poses, 10.0)
-    assert np.all(poses[1:, :2] >= 0) and np.all(poses[1:, :2] <= 30)
+    side = max(30.0, n)  # the paper's figure (30 m) up to N = 30, its text (N m) above
+    assert np.all(poses[1:, :2] >= 0) and np.all(poses[1:, :2] <= side)
+    if n == 51:  # the leader starts in the middle: followers on both sides of it
+        assert 0.3 < np.mean(poses[1:, 0] < poses[0, 0]) < 0.7

@@ -87,3 +87,15 @@ def test_flocking_mode_aggregates_without_collisions(tmp_path: Path) -> None:
         return float(np.max(np.hypot(*(p - p.mean(axis=0)).T)))
 
     assert spread("599") < 0.3 * spread("0")  # the followers gather (11.8 m -> 1.3 m)
+
+
+def test_the_route_of_a_run_config_reaches_the_robots() -> None:
+    import pytest
+
+    from agents.robot import make_config
+    from agents.route import uturn_route
+
+    assert RunConfig(5, 10, 1, "uturn").robot.route == uturn_route()
+    assert RunConfig(5, 10, 1, "uturn", robot=make_config("uturn")).robot.route == uturn_route()
+    with pytest.raises(ValueError, match="differs from the robot config"):
+        RunConfig(5, 10, 1, "uturn", robot=make_config("straight", tuning="fixed"))
