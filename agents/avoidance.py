@@ -19,6 +19,7 @@ MARGIN_M = 0.05  # kept on top of d_s against noise and rounding
 STEER_RANGE_M = 0.8  # well inside l_d = 1 m, so a robot never steers away from its own target
 CREEP_MPS = 0.2  # forward speed kept while steering around a neighbour
 ABEAM_COS = 0.05  # a robot whose bearing cosine is below this is not ahead (about 87 deg)
+TANGENT_CLEAR_RAD = 0.15  # the tangent puts the robot passed this far behind abeam
 TANGENT_GAIN = 0.5  # share of the heading change onto the tangent made in one step
 BLOCKED_SHARE = 0.5  # the speed cap leaves less than this share of the wanted speed: blocked
 HEAD_ON_RAD = 0.2  # a robot within this bearing of dead ahead is passed on the right
@@ -30,9 +31,14 @@ def speed_cap(neighbours: Iterable[tuple[float, float]], dt_s: float,
     cap = math.inf
     for rng, brg in neighbours:
         c = math.cos(brg)
-        if c <= ABEAM_COS:  # behind or abeam: moving on does not close in on it (to first
-            continue  # order; a robot at d_s exactly abeam must still be free to drive on)
-        cap = min(cap, max(0.0, rng - d_safe_m) / (2.0 * dt_s * c))
+        if c <= 0.0:  # behind: moving on opens the gap
+            continue
+        # nearly abeam, a robot at the margin's edge must still be free to drive on (it
+        # closes in only to second order): there the margin is the buffer and d_s itself
+        # the limit. Exempting abeam robots outright let two robots chattering side by side
+        # creep 0.4 mm closer every other tick, to 0.499 m (N = 51, seed 8)
+        floor = d_safe_m if c > ABEAM_COS else SAFE_DISTANCE_M
+        cap = min(cap, max(0.0, rng - floor) / (2.0 * dt_s * c))
     return cap
 
 
@@ -57,7 +63,10 @@ def steer_away(neighbours: Iterable[tuple[float, float]],
         return (0.0, 0.0)
     rng, brg = best
     strength = min(1.0, max(0.0, (steer_range_m - rng) / (steer_range_m - d_safe_m)))
-    keep_left, keep_right = brg - math.pi / 2.0, brg + math.pi / 2.0  # keep it on my left/right
+    # keep it on my left / right, a little behind abeam (TANGENT_CLEAR_RAD): exactly abeam, a
+    # robot touching d_s is still "ahead" by a hair and the speed cap held it (a deadlock)
+    keep_left = brg - math.pi / 2.0 - TANGENT_CLEAR_RAD
+    keep_right = brg + math.pi / 2.0 + TANGENT_CLEAR_RAD
     if goal_bearing is not None:
         def off(a: float) -> float:
             return abs(math.remainder(a - goal_bearing, 2.0 * math.pi))

@@ -248,7 +248,9 @@ class Robot:
         self.last_known_lh = heading
         self.leader_offset = (0.0, 0.0)
         self.last_error = None
-        return self.route.command(heading, self.cfg.w_max_rps)
+        cmd = self.route.command(heading, self.cfg.w_max_rps)
+        self.goal_bearing = self.route.goal_bearing(heading)
+        return cmd
 
     def _update_roles(self, view: Outcome, seen: list[Seen], heading: float) -> None:
         """Cascade steps 2-3: the leader heading, relayed by the neighbour that carries the

@@ -109,6 +109,14 @@ class RouteFollower:
         v = min(v, math.sqrt(2.0 * LEADER_DECEL_MPS2 * self.remaining_m()))
         return (v, w)
 
+    def goal_bearing(self, heading: float) -> float | None:
+        """Bearing (rad, in the leader's frame) of the waypoint it steers for; None once
+        the route is done."""
+        if self.done:
+            return None
+        wx, wy = self.waypoints[self.index]
+        return wrap_scalar(math.atan2(wy - self.y, wx - self.x) - heading)
+
     def resume_at(self, progress_m: float) -> None:
         """Take over the route at `progress_m` along it (a newly elected leader): my odometry
         is set to that route point, so I follow the rest of the route shifted to where I

@@ -6,7 +6,14 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from agents import avoidance
-from agents.avoidance import MARGIN_M, SAFE_DISTANCE_M, apply, speed_cap, steer_away
+from agents.avoidance import (
+    MARGIN_M,
+    SAFE_DISTANCE_M,
+    TANGENT_CLEAR_RAD,
+    apply,
+    speed_cap,
+    steer_away,
+)
 
 DT = 0.1
 W_MAX = 2.0
@@ -20,21 +27,41 @@ def test_a_robot_ahead_at_the_safe_distance_stops_forward_motion() -> None:
 
 
 def test_a_robot_abeam_or_behind_does_not_cap_speed() -> None:
-    assert speed_cap([(D - 0.01, math.pi / 2)], DT) == math.inf
-    assert speed_cap([(D - 0.01, -math.pi / 2 + 0.01)], DT) == math.inf
+    assert speed_cap([(D - 0.01, math.pi / 2)], DT) > 1e6
     assert speed_cap([(0.51, math.pi)], DT) == math.inf
+    # nearly abeam at the margin's edge: free to drive on (it would otherwise deadlock) ...
+    assert speed_cap([(D, -math.pi / 2 + 0.04)], DT) > 0.5
+    # ... but never into d_s itself
+    assert speed_cap([(SAFE_DISTANCE_M, -math.pi / 2 + 0.04)], DT) == 0.0
+
+
+def test_robots_side_by_side_never_creep_inside_the_safe_distance() -> None:
+    """Two robots abeam, each turning a little towards the other and driving on, tick after
+    tick (the pattern that once crept to 0.499 m): the distance stays >= d_s."""
+    a, b = [0.0, 0.0, math.pi / 2 - 0.03], [D, 0.0, math.pi / 2 + 0.03]
+    for _ in range(400):
+        moves = []
+        for me, other in ((a, b), (b, a)):
+            dx, dy = other[0] - me[0], other[1] - me[1]
+            brg = math.atan2(dy, dx) - me[2]
+            v, _ = apply(0.3, 0.0, [(math.hypot(dx, dy), brg)], DT, W_MAX)
+            moves.append(v)
+        for me, v in zip((a, b), moves, strict=True):
+            me[0] += v * math.cos(me[2]) * DT
+            me[1] += v * math.sin(me[2]) * DT
+        assert math.hypot(a[0] - b[0], a[1] - b[1]) >= SAFE_DISTANCE_M - 1e-12
 
 
 def test_the_tangent_towards_the_goal_is_taken() -> None:
     # a neighbour front-left at 0.55 m; the goal is further left: pass it keeping it on my
     # right (turn left, onto bearing + 90 deg), not on my left (turn right)
     turn, strength = steer_away([(0.55, 0.5)], goal_bearing=1.2)
-    assert math.isclose(turn, 0.5 + math.pi / 2) and strength > 0.8
+    assert math.isclose(turn, 0.5 + math.pi / 2 + TANGENT_CLEAR_RAD) and strength > 0.8
     turn, _ = steer_away([(0.55, 0.5)], goal_bearing=-0.8)
-    assert math.isclose(turn, 0.5 - math.pi / 2)
+    assert math.isclose(turn, 0.5 - math.pi / 2 - TANGENT_CLEAR_RAD)
     # no goal: a robot left of ahead is kept on my left
     turn, _ = steer_away([(0.55, 0.5)])
-    assert math.isclose(turn, 0.5 - math.pi / 2)
+    assert math.isclose(turn, 0.5 - math.pi / 2 - TANGENT_CLEAR_RAD)
     assert steer_away([(0.9, 0.0)]) == (0.0, 0.0)  # beyond the steering range
 
 

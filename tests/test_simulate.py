@@ -30,6 +30,18 @@ def test_n11_straight_reaches_the_paper_figures(tmp_path: Path) -> None:
     assert (tmp_path / "a" / "robots.csv").stat().st_size > 0
 
 
+def test_n51_converges(tmp_path: Path) -> None:
+    """N = 51, the paper's largest swarm: 50 followers in a valid V. One seed (3, among the
+    quickest, ~30 s of CI); the sweep over 10 seeds is docs/results.md (scalability)."""
+    s = simulate(tmp_path / "a", "--n", "51", "--steps", "1500", "--seed", "3")
+    assert s["convergence_step"] is not None and s["final_untracked"] == 0
+    assert s["valid_v"], s["v_problems"]
+    assert s["mean_error_m"] <= 0.05
+    assert s["min_separation_m"] >= 0.5
+    sides = list(s["final_sides"].values())
+    assert min(sides.count(1), sides.count(-1)) >= 15  # two real wings, not one long one
+
+
 def test_same_seed_same_summary(tmp_path: Path) -> None:
     a = run_inprocess(RunConfig(7, 300, 3), tmp_path / "a")
     b = run_inprocess(RunConfig(7, 300, 3), tmp_path / "b")
