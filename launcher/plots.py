@@ -215,7 +215,7 @@ def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
                 vals = [(t[m] or 0.0) if t else 0.0 for t in ts]
             ax.bar(x + (j - (len(ctrls) - 1) / 2) * width, vals, width,
                    color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
-        ax.set_xticks(x, [f"{sc.split(' ')[0]}\nN={n}" for sc, n in cases], fontsize=8)
+        ax.set_xticks(x, [f"{_short(sc)}\nN={n}" for sc, n in cases], fontsize=8)
         ax.set_ylabel(label)
     axes[0].set_ylim(0.0, 1.7)  # room for the legend above the bars
     axes[0].legend(fontsize=7, loc="upper center", ncol=2)
@@ -223,14 +223,25 @@ def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
     _save(fig, path)
 
 
+def _short(scenario: str) -> str:
+    """"U-turn (route turns ...)" -> "U-turn", "robots removed (...)" -> "removed"."""
+    return scenario.split(" (")[0].replace("robots ", "")
+
+
 def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> None:
-    """Median (over seeds) swarm-mean error over time per controller, one panel per case."""
+    """Median (over seeds) swarm-mean error over time per controller, one panel per case,
+    at most 4 panels a row."""
     plt = _plt()
     from launcher.experiments import CONTROLLER_LABELS, DT_S, SERIES_EVERY_STEPS
 
     cases = sorted({(r["scenario"], r["n"]) for r in rows})
-    fig, axes = plt.subplots(1, len(cases), figsize=(4.5 * len(cases), 3.8), squeeze=False)
-    for ax, (sc, n) in zip(axes[0], cases, strict=True):
+    cols = min(4, len(cases))
+    nrows = -(-len(cases) // cols)
+    fig, grid = plt.subplots(nrows, cols, figsize=(4.5 * cols, 3.6 * nrows), squeeze=False)
+    axes = grid.ravel()
+    for ax in axes[len(cases):]:
+        ax.set_visible(False)
+    for ax, (sc, n) in zip(axes, cases, strict=False):
         for c in CONTROLLER_LABELS:
             rs = [r for r in rows if r["scenario"] == sc and r["n"] == n and r["controller"] == c]
             if not rs:
@@ -242,10 +253,11 @@ def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> N
             ax.plot(t, med, lw=0.9, color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
         ax.set_yscale("log")
         ax.axhline(0.1, ls="--", color="k", lw=0.8)
-        ax.set_title(f"{sc}, N = {n}", fontsize=9)
+        ax.set_title(f"{_short(sc)}, N = {n}", fontsize=9)
         ax.set_xlabel("time (s)")
-    axes[0][0].set_ylabel("swarm-mean error, median over seeds (m)")
-    axes[0][0].legend(fontsize=7)
+    for row in grid:
+        row[0].set_ylabel("swarm-mean error,\nmedian over seeds (m)")
+    axes[0].legend(fontsize=7)
     fig.suptitle(caption, fontsize=10)
     _save(fig, path)
 
