@@ -257,7 +257,7 @@ def test_leader_kill_one_new_leader_and_the_v_reforms(leader_kill: dict[str, Any
     assert new != 0
     changes = leader_kill["leaders_over_time"]
     assert all(len(ids) <= 1 for _, ids in changes)  # never two at once: the swarm is whole
-    assert f["recovery_s"] is not None and f["recovery_s"] <= 40.0  # 34.3 s measured
+    assert f["recovery_s"] is not None and f["recovery_s"] <= 40.0  # 17.7 s measured (session 3)
     assert f["error_after_m"] < 0.05
     assert leader_kill["min_separation_after_formed_m"] >= 0.5
 
