@@ -200,7 +200,12 @@ class LeaderView:
                 if not self.electing:
                     return Outcome(None, None, lead=False)
             else:
-                self._stand(tick, self.max_epoch + 1)
+                # after a lost leader, one epoch newer than any known, so the new claim beats
+                # the dead one everywhere; a robot that never heard a leader has no claim to
+                # beat and stands at the newest epoch it knows (0 at start): when it meets
+                # the swarm, the swarm's leader (lower id at one epoch) keeps the lead. Robots
+                # switched on late led themselves at epoch 1 and took the swarm over
+                self._stand(tick, self.max_epoch + 1 if self.had_claim else self.max_epoch)
         elif tick - self.e_started >= self.retry_ticks:
             self._stand(tick, self.e_epoch + 1)
         self._join_better(tick, neighbours)
@@ -221,7 +226,7 @@ class LeaderView:
             bc = s.bc
             if bc is None or bc.get("cand", -1) < 0:
                 continue
-            other = (-(int(bc["epoch"]) + 1), int(bc["crank"]), int(bc["cand"]))
+            other = (-int(bc["epoch"]), int(bc["crank"]), int(bc["cand"]))
             if me is None or other < me:
                 me = other
         if me is not None and (-me[0], me[2]) != (self.e_epoch, self.cand):
@@ -242,6 +247,6 @@ class LeaderView:
 
     def broadcast_fields(self) -> dict[str, Any]:
         """The election fields of my broadcast: `epoch` is the epoch of the claim I hold
-        or follow, or during an election the one before the epoch elected for."""
-        epoch = self.e_epoch - 1 if self.electing else self.epoch
+        or follow, or during an election (`cand` >= 0) the epoch elected for."""
+        epoch = self.e_epoch if self.electing else self.epoch
         return {"epoch": max(0, epoch), "cand": self.cand, "crank": self.crank}

@@ -8,6 +8,7 @@ import hypothesis.strategies as st
 from hypothesis import given, settings
 
 from agents.election import (
+    GRACE_TICKS,
     LONE_TICKS,
     SETTLE_TICKS,
     TIMEOUT_TICKS,
@@ -202,6 +203,20 @@ def test_stragglers_cut_off_never_lead_themselves() -> None:
     net.views[3].rank = 5  # a formed robot among them (it was in formation before the cut)
     net.run(TIMEOUT_TICKS + SETTLE_TICKS + 20)
     assert net.leaders() == {0, 3}
+
+
+def test_a_robot_switched_on_late_leads_its_part_but_yields_to_the_swarm() -> None:
+    """Robots 3 and 4 never hear the swarm's leader (0): after the grace period one leads
+    them, at epoch 0 (it has no dead claim to beat), so when the parts meet the swarm's
+    leader keeps the lead (same epoch, lower id) instead of being taken over."""
+    net = Net(5, {(0, 1), (1, 2), (3, 4)})
+    net.run(GRACE_TICKS + SETTLE_TICKS + 10)
+    assert net.leaders() == {0, 3}
+    assert net.views[3].epoch == 0
+    net.edges |= {(2, 3)}
+    net.run(TIMEOUT_TICKS + 20)
+    assert net.leaders() == {0}
+    assert all(net.followed(i) == 0 for i in range(1, 5))
 
 
 def test_epochs_saturate_at_the_wire_bound() -> None:

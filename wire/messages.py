@@ -12,7 +12,8 @@ broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
             "lx", "ly": relayed offset to the leader, compass frame, or None,
             "formed": bool, tracking its slot closely (the leader: always),
-            "epoch": leadership epoch of the claim held or relayed, "lid": that leader's id
+            "epoch": leadership epoch of the claim held or relayed (during an election,
+            cand >= 0, the epoch elected for), "lid": that leader's id
             (-1 none), "cand", "crank": candidate supported in an election and its rank
             (-1 both outside an election), "chain": formed robots of my wing from me
             outwards, me included (0 if not formed), "wll", "wlr": the leader's left and
