@@ -90,10 +90,10 @@ def nearest_with_side(neighbours: list[Seen]) -> Seen | None:
     return min(sided, key=lambda s: (s.range_m, s.id), default=None)
 
 
-def along(seen: Seen, own_heading: float, leader_heading: float) -> float:
-    """How far ahead of this robot a sensed robot is, along the leader heading (m)."""
+def along(seen: Seen, own_heading: float, direction: float) -> float:
+    """How far ahead of this robot a sensed robot is along `direction` (compass, rad), m."""
     dx, dy = offset(seen, own_heading)
-    return dx * math.cos(leader_heading) + dy * math.sin(leader_heading)
+    return dx * math.cos(direction) + dy * math.sin(direction)
 
 
 def claims_of(me: int, side: int, neighbours: list[Seen]) -> dict[int, list[tuple[float, int]]]:
@@ -156,7 +156,7 @@ def wing_direction(leader_heading: float, side: int) -> float:
 
 def join_point(leader_offset: tuple[float, float], leader_heading: float, side: int,
                own_heading: float, neighbours: list[Seen],
-               tail_hint_m: float = 0.0) -> tuple[float, float, bool]:
+               tail_hint_m: float = 0.0) -> tuple[float, float]:
     """Where a robot with nobody to follow heads (compass-frame offset from itself): on its
     wing's line, JOIN_BEYOND_M beyond the farthest robot of that wing it senses that is in
     formation (formed: tracking a chain of formed robots back to the leader), and
@@ -166,7 +166,7 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
     join point) is pushed out of it: a crowd of waiting robots on the wing's extension
     blocks the slots the next joiners must reach (N = 51 jammed that way, docs/method.md).
     `tail_hint_m`: how far out the tail is known to be (the relayed wing length) when it is
-    beyond my sensor range. Returns (x, y, pushed: inside that corridor)."""
+    beyond my sensor range."""
     wd = wing_direction(leader_heading, side)
     ux, uy = math.cos(wd), math.sin(wd)
     lx, ly = leader_offset
@@ -186,14 +186,12 @@ def join_point(leader_offset: tuple[float, float], leader_heading: float, side: 
     lat = off * JOIN_OUTSIDE_M
     near_tail = tail - CORRIDOR_M < along_me < reach + CORRIDOR_AHEAD_M  # robots far out
     # on the line just come in: a corridor sweeping with a moving swarm would carry them away
-    pushed = near_tail and abs(lat_me) < CORRIDOR_M
-    if pushed:  # out of it, on towards the join point (which lies outside it: a goal on
-        # the corridor's edge held robots there, still, at N = 51)
+    if near_tail and abs(lat_me) < CORRIDOR_M:  # out of it, on towards the join point
+        # (which lies outside it: a goal on the corridor's edge held robots still, N = 51)
         lat = off * (JOIN_OUTSIDE_M + CORRIDOR_PUSH * (CORRIDOR_M - abs(lat_me)))
     jx = lx + reach * ux + lat * nx
     jy = ly + reach * uy + lat * ny
-    gx, gy = _around_leader(leader_offset, leader_heading, side, (jx, jy))
-    return (gx, gy, pushed)
+    return _around_leader(leader_offset, leader_heading, side, (jx, jy))
 
 
 def chain_behind(me: int, side: int, neighbours: list[Seen]) -> int:

@@ -384,13 +384,11 @@ class Robot:
                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
         # past the slot, or off it to one side (a unicycle cannot move sideways; the PID
         # then asks for no speed): either way a still slot is never reached by tracking
-        stuck = slow and (e[0] < -REAPPROACH_AHEAD_M
-                          or (not self.formed and abs(e[1]) > FORMED_IN_M))
-        self.still_ticks = self.still_ticks + 1 if stuck else 0
+        off_slot = e[0] < -REAPPROACH_AHEAD_M or (not self.formed and abs(e[1]) > FORMED_IN_M)
+        self.still_ticks = self.still_ticks + 1 if slow and off_slot else 0
         if not self.reapproach and self.still_ticks >= STILL_TICKS:
             self.reapproach = True
-        if (not self.reapproach and not self.formed and self.route_over()
-                and (e[0] < -REAPPROACH_AHEAD_M or abs(e[1]) > FORMED_IN_M)):
+        if not self.reapproach and not self.formed and off_slot and self.route_over():
             # the route is over, so every slot stands still: a joiner whose new slot lies
             # behind or beside it goes round at once (waiting 4 s to see the slot is still
             # made each join at N = 51 that much slower)
@@ -437,8 +435,8 @@ class Robot:
             return (0.0, 0.0)
         seen = seen or []
         wl = self.wings[0 if self.side == LEFT else 1]
-        px, py, _ = formation.join_point(self.leader_offset, leader_heading, self.side,
-                                              heading, seen, max(0.0, (wl - 1) * self.cfg.l_d_m))
+        px, py = formation.join_point(self.leader_offset, leader_heading, self.side, heading,
+                                      seen, max(0.0, (wl - 1) * self.cfg.l_d_m))
         rx, ry = formation.waiting_repulsion(seen, heading)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)

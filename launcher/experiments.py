@@ -34,7 +34,7 @@ import numpy as np
 
 from agents.robot import NAIVE_FIXED_GAINS, make_config
 from launcher.progress import Progress
-from world.faults import FaultPlan
+from world.faults import Crash, FaultPlan, Pause
 
 EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults")
 ENGINES = ("inprocess", "distributed")
@@ -110,8 +110,6 @@ def scenario_plan(name: str, n: int) -> FaultPlan:
     wing re-forms round the gaps); "added": the last 3 robots stand still and silent from
     the start (held, like robots not yet switched on; their bodies are there) and join at
     change_step. Both as in `launcher simulate --scenario` (world.faults)."""
-    from world.faults import Crash, Pause
-
     ids = tuple(range(1, 1 + CHANGED)) if name == "removed" else tuple(range(n - CHANGED, n))
     if name == "removed":
         return FaultPlan((Crash(change_step(n), ids, remove=True),))

@@ -108,7 +108,7 @@ def test_the_join_point_lies_outside_the_corridor_and_is_never_where_i_stand(
           along_m * math.sin(wd) + lat_m * math.sin(out))  # from the leader
     if me[1] > -2.0:  # ahead of or beside the leader: the way round it applies instead
         return
-    gx, gy, _ = join_point((-me[0], -me[1]), lh, side, own, [])
+    gx, gy = join_point((-me[0], -me[1]), lh, side, own, [])
     jx, jy = me[0] + gx, me[1] + gy  # the goal, from the leader
     lat = jx * math.cos(out) + jy * math.sin(out)
     assert abs(lat) >= min(CORRIDOR_M, JOIN_OUTSIDE_M) - 1e-9
