@@ -129,6 +129,10 @@ def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
             wait_until(lambda: (tmp_path / "swarm.csv").exists(), 60, "the run to start")
             pub50 = s.declare_publisher(keys.robot_out(run, 50), congestion_control=block)
             odd = s.declare_publisher(f"bso/{run}/robot/03/out", congestion_control=block)
+            # A put before the publisher knows of the world's subscriber is dropped at the
+            # source (seen: 81 of 90 counted under load); wait for the match first.
+            wait_until(lambda: all(p.matching_status.matching for p in (pub, pub50, odd)),
+                       30, "the world's subscriber to match the hostile publishers")
             for _ in range(10):
                 for b in [*bad, far_tick, encode(half_relay)]:
                     pub.put(b)
