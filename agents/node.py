@@ -2,7 +2,9 @@
 
 It subscribes to its own inbox key only, answers each tick's inbox with one outbox, holds a
 liveliness token while it runs, and ends on SIGTERM/SIGINT, on the world's "done" status, or
-after `--idle-timeout` seconds without an inbox. A malformed inbox is counted and dropped.
+after `--idle-timeout` seconds without an inbox or a world status (a robot the world does not
+serve, one not yet arrived for instance, still hears its progress). A malformed inbox is
+counted and dropped.
 
     python -m agents.node --id 3 --run RUN --connect tcp/127.0.0.1:7447 --n 11 --seed 1
 """
@@ -71,6 +73,7 @@ def run(cfg: NodeConfig) -> int:
     robot = Robot(cfg.robot_id, make_config(cfg.route, cfg.behaviour, cfg.tuning), cfg.seed,
                   leader=cfg.robot_id == cfg.leader_id)
     inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
+    heard = [time.monotonic()]  # when the world's status was last heard
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
     pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
                                     congestion_control=zenoh.CongestionControl.BLOCK,
@@ -83,6 +86,7 @@ def run(cfg: NodeConfig) -> int:
             event = json.loads(sample.payload.to_bytes()).get("event")
         except (ValueError, AttributeError):
             return
+        heard[0] = time.monotonic()  # the world is there, even if it serves us nothing
         if event in ("done", "failed"):
             stop.set()
             inbox_q.put(None)
@@ -98,7 +102,7 @@ def run(cfg: NodeConfig) -> int:
             try:
                 data = inbox_q.get(timeout=0.2)
             except queue.Empty:
-                if time.monotonic() - last_rx > cfg.idle_timeout_s:
+                if time.monotonic() - max(last_rx, heard[0]) > cfg.idle_timeout_s:
                     print(f"robot {cfg.robot_id}: no inbox for {cfg.idle_timeout_s} s, "
                           "leaving", file=sys.stderr)
                     return 3

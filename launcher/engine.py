@@ -77,7 +77,7 @@ def run_inprocess(cfg: RunConfig, out_dir: Path | None,
     (no inbox, no outbox: its body stands still and says nothing); a restarted one is a
     fresh follower `Robot`; a bad actor needs a bus, so here it is only logged."""
     plan = plan or FaultPlan()
-    world = World(cfg.world_config(), cfg.seed)
+    world = World(cfg.world_config(), cfg.seed, plan.late_ids())
     runner = FaultRunner(plan, world, cfg.seed, LEADER_ID)
     trace = faultmetrics.LeaderTrace(world.cfg.sensor.range_m)
     rec = _recorder(cfg, out_dir, command_line, record_inboxes, plan) \

@@ -34,7 +34,7 @@ import numpy as np
 
 from agents.robot import NAIVE_FIXED_GAINS, make_config
 from launcher.progress import Progress
-from world.faults import Crash, FaultPlan, Pause
+from world.faults import Arrive, Crash, FaultPlan
 
 EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults")
 ENGINES = ("inprocess", "distributed")
@@ -96,7 +96,7 @@ BASELINE_SCENARIOS = (Scenario("straight", "straight"),
                       Scenario("U-turn (route turns under the swarm)", "uturn"),
                       Scenario("robots removed (3 followers crash, taken out)", "straight",
                                "removed"),
-                      Scenario("robots added (3 join late)", "straight", "added"))
+                      Scenario("robots added (3 set down beside the swarm)", "straight", "added"))
 CHANGED = 3  # robots removed or added by the scenarios that change the swarm
 
 
@@ -107,14 +107,14 @@ def change_step(n: int) -> int:
 
 def scenario_plan(name: str, n: int) -> FaultPlan:
     """"removed": followers 1..3 crash at change_step and their bodies are taken out (the
-    wing re-forms round the gaps); "added": the last 3 robots stand still and silent from
-    the start (held, like robots not yet switched on; their bodies are there) and join at
-    change_step. Both as in `launcher simulate --scenario` (world.faults)."""
+    wing re-forms round the gaps); "added": the last 3 robots are not in the world at the
+    start and are set down at change_step, each 1.5-4 m from a running robot (world.faults
+    Arrive). Both as in `launcher simulate --scenario` (world.faults)."""
     ids = tuple(range(1, 1 + CHANGED)) if name == "removed" else tuple(range(n - CHANGED, n))
     if name == "removed":
         return FaultPlan((Crash(change_step(n), ids, remove=True),))
     if name == "added":
-        return FaultPlan((Pause(0, ids, until=change_step(n)),))
+        return FaultPlan((Arrive(change_step(n), ids),))
     raise ValueError(f"unknown scenario change {name!r}")
 
 
@@ -124,8 +124,7 @@ def scenario_toml(name: str, n: int) -> str:
     ids = ", ".join(map(str, f.ids))  # type: ignore[union-attr]
     if name == "removed":
         return f'[[fault]]\nkind = "crash"\nids = [{ids}]\nstep = {f.step}\nremove = true\n'
-    return (f'[[fault]]\nkind = "pause"\nids = [{ids}]\nstep = {f.step}\n'
-            f'until = {f.until}\n')  # type: ignore[union-attr]
+    return f'[[fault]]\nkind = "arrive"\nids = [{ids}]\nstep = {f.step}\n'
 
 
 @dataclass(frozen=True)

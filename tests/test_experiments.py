@@ -80,16 +80,19 @@ def test_plans() -> None:
     assert all(s.steps == change_step(11) + 800 for s in changed)
 
 
-def test_the_swarm_changing_scenarios() -> None:
-    from world.faults import Crash, Pause
+def test_the_swarm_changing_scenarios(tmp_path: Path) -> None:
+    from world.faults import Arrive, Crash, load_scenario
 
     (gone,) = scenario_plan("removed", 11).faults
     assert isinstance(gone, Crash) and gone.ids == (1, 2, 3) and gone.remove
     assert gone.step == change_step(11) == 700
     (late,) = scenario_plan("added", 11).faults
-    assert isinstance(late, Pause) and late.ids == (8, 9, 10) and late.step == 0
-    assert late.until == 700
+    assert isinstance(late, Arrive) and late.ids == (8, 9, 10) and late.step == 700
     assert "remove = true" in scenario_toml("removed", 11)
+    for name in ("removed", "added"):  # the distributed engine gets the same plan
+        f = tmp_path / f"{name}.toml"
+        f.write_text(scenario_toml(name, 11))
+        assert load_scenario(f) == scenario_plan(name, 11)
     with pytest.raises(ValueError, match="unknown scenario change"):
         scenario_plan("grown", 11)
 

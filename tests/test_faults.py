@@ -60,6 +60,14 @@ BAD_SCENARIOS = [
      'step = 2', "robot 1 is already crashed at step 1"),
     ('[[fault]]\nkind = "crash"\nids = [1]\nstep = 1\nremove = true\n[[fault]]\n'
      'kind = "restart"\nids = [1]\nstep = 2', "body was removed"),
+    ('[[fault]]\nkind = "arrive"\nids = [0]\nstep = 5', "robot 0 starts as the leader"),
+    ('[[fault]]\nkind = "arrive"\nids = [2]\nstep = 0', "does not arrive (step >= 1)"),
+    ('[[fault]]\nkind = "arrive"\nids = [2]\nstep = 5\nnear_m = 20.0', "near_m 20.0 is not in"),
+    ('[[fault]]\nkind = "arrive"\nids = "leader"\nstep = 5', "arrive needs robot ids"),
+    ('[[fault]]\nkind = "arrive"\nids = [2]\nstep = 50\n[[fault]]\nkind = "drop"\np = 0.1\n'
+     'step = 10\nsrc = [2]', "robot 2 arrives only at step 50"),
+    ('[[fault]]\nkind = "arrive"\nids = [2]\nstep = 50\n[[fault]]\nkind = "arrive"\n'
+     'ids = [2, 3]\nstep = 60', "robot 2 already arrives at step 50"),
     ("this is = not toml [", "not TOML"),
     ("[run]\nn = 3", "unknown top-level key 'run'"),
 ]
@@ -206,6 +214,53 @@ def test_inprocess_crash_leaves_a_silent_still_body(tmp_path: Path) -> None:
     steps_3 = {int(r["step"]) for r in _rows(tmp_path / "robots.csv") if r["id"] == "3"}
     assert max(steps_3) == 99  # no outbox after the crash
     assert [e["kind"] for e in s["events"]] == ["crash", "crash"]
+
+
+def test_arriving_robots_are_absent_then_set_down_beside_the_swarm() -> None:
+    """Pure: before `step` nobody senses them and they are not served; at `step` each is
+    1.5..near_m m from a running robot and >= 1 m from every body; the start graph of the
+    others is connected; the spots are a function of the seed."""
+    from world.faults import Arrive, FaultRunner
+    from world.sensing import is_connected
+
+    def run(seed: int) -> tuple[World, FaultRunner, list[dict[str, Any]]]:
+        plan = FaultPlan((Arrive(30, (4, 5), near_m=3.0),)).check(6, 100)
+        world = World(WorldConfig(n_robots=6), seed, plan.late_ids())
+        runner = FaultRunner(plan, world, seed)
+        assert is_connected(world.poses[:4], 10.0)
+        evs = []
+        for k in range(40):
+            evs += runner.begin_tick(k)
+            served = world.inbox_bytes(runner.stepped)
+            dets = {i: [d[0] for d in decode_inbox(b, expect_to=i, check_content=False)["det"]]
+                    for i, b in served.items()}
+            if k < 30:
+                assert sorted(served) == [0, 1, 2, 3]
+                assert not any({4, 5} & set(d) for d in dets.values())
+            else:
+                assert sorted(served) == [0, 1, 2, 3, 4, 5]
+            world.apply({i: {"cmd": [0.2, 0.1], "bc": {}} for i in served})
+        return world, runner, evs
+
+    world, runner, evs = run(4)
+    (ev,) = evs
+    assert ev["kind"] == "arrive" and ev["step"] == 30 and ev["ids"] == [4, 5]
+    assert runner.state[4] == runner.state[5] == "running" and world.present.all()
+    assert ev["detail"]["beside"]["4"] in (0, 1, 2, 3) and ev["detail"]["beside"]["5"] != 5
+    placed = {int(i): np.array(v[:2]) for i, v in ev["detail"]["poses"].items()}
+    world2, _, evs2 = run(4)
+    assert evs2[0]["detail"] == ev["detail"] and (world2.poses == world.poses).all()
+    assert run(5)[2][0]["detail"]["poses"] != ev["detail"]["poses"]
+    # where they were set down, against the bodies at tick 30 (replayed without them)
+    world3 = World(WorldConfig(n_robots=6), 4, (4, 5))
+    for _ in range(30):
+        world3.apply({i: {"cmd": [0.2, 0.1], "bc": {}} for i in range(4)})
+    for i, p in placed.items():
+        j = ev["detail"]["beside"][str(i)]
+        anchor = world3.poses[j, :2] if j < 4 else placed[j]
+        assert 1.5 <= float(np.hypot(*(p - anchor))) <= 3.0
+        others = [world3.poses[k, :2] for k in range(4)] + [placed[k] for k in placed if k < i]
+        assert min(float(np.hypot(*(p - q))) for q in others) >= 1.0
 
 
 # -- real processes -----------------------------------------------------------------------------

@@ -261,7 +261,7 @@ def decode_inbox(data: bytes, expect_to: int | None = None,
 
 
 TRUTH_FIELDS = {"schema", "kind", "tick", "t", "poses", "alive", "outs", "det", "det_n",
-                "msgs", "wall_s"}
+                "msgs", "wall_s", "absent"}
 TRUTH_COUNTERS = ("sent", "delivered", "late", "invalid", "missed")  # world.node.Counters
 OUT_ROW_FIELDS = ("id", "leader", "side", "target", "v", "w", "kxp", "kxi", "kxd", "kyp",
                   "kyi", "kyd", "ktp", "kti", "ktd", "fbest", "fmean", "epoch")
@@ -285,18 +285,20 @@ def outbox_rows(outs: dict[int, dict[str, Any]]) -> Any:
 
 
 def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
-                  det: list[list[int]], msgs: list[int], wall_s: float) -> bytes:
+                  det: list[list[int]], msgs: list[int], wall_s: float,
+                  absent: list[int] | None = None) -> bytes:
     """world/tick: the ground truth of tick k for observers and the recorder: poses before
     the tick's move (float64 N x 3), the outboxes integrated at it (`outbox_rows`), the ids
     whose broadcast each inbox of the tick carried, after any link faults (int32,
     concatenated, with per-robot counts `det_n`), the world's cumulative message counters
-    TRUTH_COUNTERS and seconds since tick 0."""
+    TRUTH_COUNTERS, seconds since tick 0, and the robots whose bodies are not in the world
+    (`absent`: taken out by a crash, or not arrived yet)."""
     return encode({"schema": SCHEMA_VERSION, "kind": "tick", "tick": tick, "t": t,
                    "poses": np.ascontiguousarray(poses, dtype="<f8").tobytes(),
                    "alive": sorted(alive), "outs": rows.astype("<f8").tobytes(),
                    "det": np.array([j for d in det for j in d], dtype="<i4").tobytes(),
                    "det_n": np.array([len(d) for d in det], dtype="<i4").tobytes(),
-                   "msgs": msgs, "wall_s": wall_s})
+                   "msgs": msgs, "wall_s": wall_s, "absent": sorted(absent or [])})
 
 
 def decode_truth(data: bytes, n: int) -> dict[str, Any]:
@@ -329,16 +331,21 @@ def decode_truth(data: bytes, n: int) -> dict[str, Any]:
     if (counts < 0).any() or counts.sum() != len(ids) or (len(ids) and (ids.min() < 0
                                                                      or ids.max() >= n)):
         raise WireError("det must list robot ids below n")
-    msgs, alive = msg["msgs"], msg["alive"]
+    msgs, alive, absent = msg["msgs"], msg["alive"], msg["absent"]
     if type(msgs) is not list or len(msgs) != len(TRUTH_COUNTERS) or type(alive) is not list \
             or not all(type(i) is int and 0 <= i < n for i in alive):
         raise WireError("msgs must be the world's counters and alive a list of ids")
+    if type(absent) is not list or not all(type(i) is int and 0 <= i < n for i in absent):
+        raise WireError("absent must be a list of robot ids")
+    present = np.ones(n, dtype=bool)
+    present[absent] = False
     flat, ends = ids.tolist(), np.cumsum(counts).tolist()
     return {
         "tick": _int(msg["tick"], "tick", 0, 2**62),
         "t": _float(msg["t"], "t", 0.0),
         "poses": poses,
         "alive": alive,
+        "present": present,
         "rows": rows,
         "det": [flat[b - c:b] for b, c in zip(ends, counts.tolist(), strict=True)],
         "msgs": [_int(c, "counter", 0, 2**62) for c in msgs],

@@ -114,6 +114,17 @@ class Noise:
 
 
 @dataclass(frozen=True)
+class Arrive:
+    """Robots added at `step`: absent before (no body, never served), then put down at a
+    seeded spot 1.5..`near_m` m from a running robot, >= 1 m from every body, heading
+    uniform: an operator setting new robots down beside a swarm that is already moving."""
+
+    step: int
+    ids: tuple[int, ...]
+    near_m: float = 4.0
+
+
+@dataclass(frozen=True)
 class BadActor:
     """A process on the bus sends `count` hostile messages aimed at robot `target`."""
 
@@ -123,10 +134,13 @@ class BadActor:
     count: int = 20
 
 
-Fault = Crash | Pause | Restart | Drop | Latency | Partition | Noise | BadActor
+Fault = Crash | Pause | Restart | Drop | Latency | Partition | Noise | Arrive | BadActor
 KINDS: dict[str, type] = {"crash": Crash, "pause": Pause, "restart": Restart, "drop": Drop,
                           "latency": Latency, "partition": Partition, "noise": Noise,
-                          "badactor": BadActor}
+                          "arrive": Arrive, "badactor": BadActor}
+ARRIVE_MIN_M = 1.5  # an arriving robot is set down at least this far from its anchor robot
+ARRIVE_GAP_M = 1.0  # and at least this far from every body (the start placement's gap)
+ARRIVE_TRIES = 200
 KIND_OF = {cls: kind for kind, cls in KINDS.items()}
 
 
@@ -157,6 +171,10 @@ class FaultPlan:
 
     def has(self, *kinds: str) -> bool:
         return any(kind_of(f) in kinds for f in self.faults)
+
+    def late_ids(self) -> tuple[int, ...]:
+        """Robots absent at the start (they arrive later)."""
+        return tuple(sorted(i for f in self.faults if isinstance(f, Arrive) for i in f.ids))
 
     def check(self, n: int, steps: int) -> FaultPlan:
         """Raise FaultError (one line) unless every fault fits a run of n robots, steps."""
@@ -224,7 +242,7 @@ CONVERTERS = {
     "ids": lambda v, n, w: _ids(v, n, w, leader_ok=True), "remove": _bool,
     "p": _float, "src": _opt_ids, "dst": _opt_ids, "ticks": _int, "jitter": _int,
     "groups": _groups, "range_m": _float, "bearing_rad": _float, "mode": _mode,
-    "target": _int, "count": _int,
+    "target": _int, "count": _int, "near_m": _float,
 }
 
 
@@ -246,8 +264,8 @@ def _build(table: Any, where: str) -> Fault:
             args[f.name] = CONVERTERS[f.name](table[f.name], f.name, where)
         elif f.default is dataclasses.MISSING:
             raise FaultError(f"{where}: missing key {f.name!r}")
-    if cls is Restart and args["ids"] == LEADER:
-        raise FaultError(f"{where}: restart needs robot ids, not \"leader\"")
+    if cls in (Restart, Arrive) and args["ids"] == LEADER:
+        raise FaultError(f"{where}: {kind} needs robot ids, not \"leader\"")
     return cls(**args)  # type: ignore[no-any-return]
 
 
@@ -326,6 +344,13 @@ def _check_one(f: Fault, where: str, n: int, steps: int) -> None:
         ids_ok(flat, "groups")
     if isinstance(f, Noise) and (f.range_m < 0 or f.bearing_rad < 0):
         raise FaultError(f"{where}: noise sigmas must be >= 0")
+    if isinstance(f, Arrive):
+        if f.step < 1:
+            raise FaultError(f"{where}: a robot present at step 0 does not arrive (step >= 1)")
+        if 0 in f.ids:
+            raise FaultError(f"{where}: robot 0 starts as the leader and cannot arrive late")
+        if not ARRIVE_MIN_M <= f.near_m <= 10.0:
+            raise FaultError(f"{where}: near_m {f.near_m} is not in [{ARRIVE_MIN_M}, 10]")
     if isinstance(f, BadActor):
         ids_ok((f.target,), "target")
         if not 1 <= f.count <= MAX_BAD_MESSAGES:
@@ -335,11 +360,23 @@ def _check_one(f: Fault, where: str, n: int, steps: int) -> None:
 def _check_timeline(faults: tuple[Fault, ...]) -> None:
     """A restart needs an earlier crash of that robot (one the plan names, or a crash of
     "leader" that may resolve to it); a robot is not crashed twice; a body that was
-    removed is not restarted."""
+    removed is not restarted; a robot arrives once, and no fault names it before."""
     crashed: dict[int, Crash] = {}
     leader_crash_before: int | None = None
+    arrives: dict[int, int] = {}
+    for f in faults:
+        for i in f.ids if isinstance(f, Arrive) else ():
+            if i in arrives:
+                raise FaultError(f"arrive at step {f.step}: robot {i} already arrives at "
+                                 f"step {arrives[i]}")
+            arrives[i] = f.step
     for f in sorted(faults, key=lambda f: f.step):  # stable: plan order within a step
         where = f"{kind_of(f)} at step {f.step}"
+        early = [i for i in _named(f) if not isinstance(f, Arrive)
+                 and f.step < arrives.get(i, -1)]
+        if early:
+            raise FaultError(f"{where}: robot {early[0]} arrives only at step "
+                             f"{arrives[early[0]]}")
         if isinstance(f, Crash):
             if f.ids == LEADER:
                 if leader_crash_before is None:
@@ -360,6 +397,16 @@ def _check_timeline(faults: tuple[Fault, ...]) -> None:
                     raise FaultError(f"{where}: robot {i} restarts at the step it crashes")
                 if c is not None and c.remove:
                     raise FaultError(f"{where}: robot {i}'s body was removed at step {c.step}")
+
+
+def _named(f: Fault) -> list[int]:
+    """The robot ids a fault names (ids, src, dst, groups, target)."""
+    out: list[int] = []
+    for name in ("ids", "src", "dst"):
+        v = getattr(f, name, None)
+        out += list(v) if isinstance(v, tuple) else []
+    out += [i for g in getattr(f, "groups", ()) for i in g]
+    return out + ([f.target] if isinstance(f, BadActor) else [])
 
 
 # -- deliveries ------------------------------------------------------------------------------
@@ -498,8 +545,12 @@ class FaultRunner:
     def __init__(self, plan: FaultPlan, world: Any, seed: int, leader_id: int = 0) -> None:
         self.plan = plan
         self.world = world
+        self.seed = seed
         self.leader_id = leader_id
-        self.state = dict.fromkeys(world.ids, "running")  # running | paused | crashed
+        self.state = dict.fromkeys(world.ids, "running")  # running | paused | crashed | absent
+        for i in plan.late_ids():
+            self.state[i] = "absent"
+            world.present[i] = False
         self.removed: set[int] = set()
         self.base_sensor = world.cfg.sensor
         self.events: list[dict[str, Any]] = []
@@ -581,11 +632,50 @@ class FaultRunner:
                 self.base_sensor, range_noise_m=f.range_m, bearing_noise_rad=f.bearing_rad)
             self.world.cfg = dataclasses.replace(self.world.cfg, sensor=sensor)
             detail = {"range_m": sensor.range_noise_m, "bearing_rad": sensor.bearing_noise_rad}
+        elif isinstance(f, Arrive):
+            ids = list(f.ids)
+            detail = self._arrive(f, a.index, k)
         elif isinstance(f, BadActor):
             ids = [f.target]
             detail = {"mode": f.mode, "count": f.count}
         return {"step": k, "t_s": round(k * self.world.cfg.dt_s, 6), "kind": kind,
                 "ids": ids, "detail": detail, "fault": a.index}
+
+
+    def _arrive(self, f: Arrive, index: int, k: int) -> dict[str, Any]:
+        """Set f's robots down beside the swarm (seeded by (seed, fault index, k)): each
+        next to a running robot drawn at random, 1.5..near_m m from it and >= 1 m from
+        every body; then they are served from this tick on."""
+        rng = np.random.default_rng(
+            np.random.SeedSequence(self.seed, spawn_key=(FAULT_SEED_KEY, index, k)))
+        w = self.world
+        poses: dict[str, list[float]] = {}
+        anchors: dict[str, int] = {}
+        for i in f.ids:
+            running = [j for j, s in self.state.items() if s == "running" and w.present[j]]
+            spot = None
+            for _ in range(ARRIVE_TRIES if running else 0):
+                j = running[int(rng.integers(len(running)))]
+                r = rng.uniform(ARRIVE_MIN_M, f.near_m)
+                a = rng.uniform(-math.pi, math.pi)
+                p = w.poses[j, :2] + r * np.array([math.cos(a), math.sin(a)])
+                others = w.poses[w.present, :2]
+                if np.all(np.hypot(*(others - p).T) >= ARRIVE_GAP_M):
+                    spot = (p, j)
+                    break
+            if spot is None:  # nobody to stand beside, or no room: it stays out
+                continue
+            p, j = spot
+            w.poses[i] = (p[0], p[1], rng.uniform(-math.pi, math.pi))
+            w.present[i] = True
+            self.state[i] = "running"
+            poses[str(i)] = [round(float(v), 6) for v in w.poses[i]]
+            anchors[str(i)] = j
+        detail: dict[str, Any] = {"poses": poses, "beside": anchors}
+        missing = [i for i in f.ids if str(i) not in poses]
+        if missing:
+            detail["skipped"] = missing
+        return detail
 
 
 def describe_event(ev: dict[str, Any]) -> str:

@@ -250,7 +250,8 @@ def run(cfg: WorldNodeConfig) -> int:
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning)
-    world = World(WorldConfig(n_robots=cfg.n, dt_s=robot_cfg.dt_s), cfg.seed)
+    world = World(WorldConfig(n_robots=cfg.n, dt_s=robot_cfg.dt_s), cfg.seed,
+                  cfg.faults.late_ids())
     counters = Counters()
     mail = Mailbox(counters, cfg.n, cfg.run)
     live = Liveness(cfg.n)
@@ -349,7 +350,8 @@ def run(cfg: WorldNodeConfig) -> int:
             truth_pub.put(truth_message(  # --- recording ---
                 k, world.t_s, world.poses, alive, outbox_rows(outs), world.inbox_ids,
                 [counters.sent, counters.delivered, counters.late, counters.invalid,
-                 counters.missed], time.perf_counter() - t0))
+                 counters.missed], time.perf_counter() - t0,
+                [i for i in world.ids if not world.present[i]]))
             world.apply(outs)
             ticks_done = k + 1
             if k % STATUS_EVERY_TICKS == 0 or k == cfg.steps - 1:

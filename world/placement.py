@@ -37,10 +37,12 @@ def place(
     area_m: float | None = None,
     range_m: float = 10.0,
     min_gap_m: float = MIN_START_GAP_M,
+    absent: tuple[int, ...] = (),
 ) -> np.ndarray:
     """(n, 3) start poses: robot 0 is the leader at ((n-1)/2, (n-1)/2) heading +y, the others
     uniform in [0, area_m]^2 with uniform headings, at least min_gap_m apart, resampled until
-    the sensing graph (range_m) is connected.
+    the sensing graph (range_m) is connected. Robots in `absent` (added later: a fault
+    puts them down) are drawn too but need not connect: the graph of the others must.
     """
     if n < 1:
         raise ValueError(f"need at least one robot, got {n}")
@@ -58,7 +60,7 @@ def place(
                 poses[k, :2] = p
                 poses[k, 2] = rng.uniform(-math.pi, math.pi)
                 k += 1
-        if k == n and is_connected(poses, range_m):
+        if k == n and is_connected(np.delete(poses, list(absent), axis=0), range_m):
             return poses
     raise PlacementError(
         f"could not place {n} robots {min_gap_m} m apart with a connected sensing graph "

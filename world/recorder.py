@@ -116,7 +116,8 @@ class TickLog:
             walls = [*self.walls, t["wall_s"]][-RATE_WINDOW:]
             span = walls[-1] - walls[0]
             frame = tick_frame(t["tick"], t["poses"], t["rows"], t["det"],
-                               self.l_d, delta, (len(walls) - 1) / span if span > 0 else math.nan)
+                               self.l_d, delta, (len(walls) - 1) / span if span > 0 else math.nan,
+                               t["present"])
         except (WireError, TypeError, ValueError, KeyError, IndexError) as exc:
             self.invalid += 1
             if self.invalid <= 3:

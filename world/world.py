@@ -39,14 +39,17 @@ class WorldConfig:
 class World:
     """Ground truth for robots 0..N-1 (robot 0 starts as the leader)."""
 
-    def __init__(self, cfg: WorldConfig, seed: int) -> None:
+    def __init__(self, cfg: WorldConfig, seed: int, absent: tuple[int, ...] = ()) -> None:
+        """`absent`: robots not in the world at the start (world.faults.Arrive adds them)."""
         self.cfg = cfg
         self.ids = list(range(cfg.n_robots))
         self.rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(WORLD_SEED_KEY,)))
         place_rng = np.random.default_rng(
             np.random.SeedSequence(seed, spawn_key=(PLACEMENT_SEED_KEY,)))
-        self.poses = placement.place(cfg.n_robots, place_rng, cfg.area_m, cfg.sensor.range_m)
+        self.poses = placement.place(cfg.n_robots, place_rng, cfg.area_m, cfg.sensor.range_m,
+                                     absent=absent)
         self.present = np.ones(cfg.n_robots, dtype=bool)  # bodies in the world
+        self.present[list(absent)] = False
         self.broadcasts: dict[int, dict[str, Any]] = {}
         self.tick = 0
         self.links: Any = None  # a world.faults.LinkModel: drops, delays, partitions
