@@ -365,15 +365,15 @@ def _check_timeline(faults: tuple[Fault, ...]) -> None:
     leader_crash_before: int | None = None
     arrives: dict[int, int] = {}
     for f in faults:
-        for i in f.ids if isinstance(f, Arrive) else ():
-            if i in arrives:
-                raise FaultError(f"arrive at step {f.step}: robot {i} already arrives at "
-                                 f"step {arrives[i]}")
-            arrives[i] = f.step
+        for rid in f.ids if isinstance(f, Arrive) else ():
+            if rid in arrives:
+                raise FaultError(f"arrive at step {f.step}: robot {rid} already arrives at "
+                                 f"step {arrives[rid]}")
+            arrives[rid] = f.step
     for f in sorted(faults, key=lambda f: f.step):  # stable: plan order within a step
         where = f"{kind_of(f)} at step {f.step}"
-        early = [i for i in _named(f) if not isinstance(f, Arrive)
-                 and f.step < arrives.get(i, -1)]
+        early = [j for j in _named(f) if not isinstance(f, Arrive)
+                 and f.step < arrives.get(j, -1)]
         if early:
             raise FaultError(f"{where}: robot {early[0]} arrives only at step "
                              f"{arrives[early[0]]}")
