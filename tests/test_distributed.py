@@ -248,3 +248,25 @@ def test_spawn_without_fork_server_gives_the_same_run(tmp_path: Path) -> None:
     rc, s = spawn(tmp_path, "--n", "3", "--steps", "200", "--seed", "5", "--no-zygote")
     assert rc == 0 and len(s["processes"]) == 4
     assert s["final_poses"] == run_inprocess(RunConfig(3, 200, 5), None)["final_poses"]
+
+
+def test_idle_robot_stays_while_the_world_talks() -> None:
+    """A robot the world does not serve (one not arrived yet) stays while the world's
+    status goes on, and leaves on its --idle-timeout once the world falls silent."""
+    with router() as (s, ep):
+        robot = start("agents.node", "--id", "2", "--run", "idle", "--connect", ep,
+                      "--idle-timeout", "1.0", stderr=subprocess.PIPE, text=True)
+        try:
+            pub = s.declare_publisher(keys.world_status("idle"))
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 3.0:  # 3 idle-timeouts of progress, no inbox
+                pub.put(json.dumps({"event": "progress", "step": 1}).encode())
+                time.sleep(0.2)
+                assert robot.poll() is None, "left although the world was talking"
+            t1 = time.monotonic()
+            assert robot.wait(timeout=10) == 3
+            assert time.monotonic() - t1 < 5.0
+            assert "no inbox for 1.0 s" in robot.stderr.read()
+            pub.undeclare()
+        finally:
+            stop([robot])
