@@ -20,7 +20,8 @@ LEADER_DECEL_MPS2 = 0.01  # the leader brakes this gently at the end of its rout
 # track a decelerating slot with a lag of about decel / K_i (~6 mm at the default gains)
 LOOKAHEAD_GAIN = 2.0  # heading-error gain of the leader's steering, 1/s
 
-ROUTE_NAMES = ("straight", "uturn")
+ROUTE_NAMES = ("straight", "uturn", "long")
+LONG_ROUTE_M = 100.0  # "long": the leader still moves when a swarm of 51 has formed (~220 s)
 
 
 def straight_route(length_m: float = 20.0) -> tuple[tuple[float, float], ...]:
@@ -44,6 +45,8 @@ def named_route(name: str) -> tuple[tuple[float, float], ...]:
         return straight_route()
     if name == "uturn":
         return uturn_route()
+    if name == "long":
+        return straight_route(LONG_ROUTE_M)
     raise ValueError(f"unknown route {name!r}; choose one of {', '.join(ROUTE_NAMES)}")
 
 
