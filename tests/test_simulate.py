@@ -111,3 +111,6 @@ def test_the_route_of_a_run_config_reaches_the_robots() -> None:
     assert RunConfig(5, 10, 1, "uturn", robot=make_config("uturn")).robot.route == uturn_route()
     with pytest.raises(ValueError, match="differs from the robot config"):
         RunConfig(5, 10, 1, "uturn", robot=make_config("straight", tuning="fixed"))
+    from agents.route import route_length
+
+    assert route_length(RunConfig(5, 10, 1, "long").robot.route) == 100.0
