@@ -34,7 +34,7 @@ import numpy as np
 
 from agents.robot import NAIVE_FIXED_GAINS, make_config
 from launcher.progress import Progress
-from world.faults import Arrive, Crash, FaultPlan
+from world.faults import Arrive, Crash, FaultPlan, Noise
 
 EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults")
 ENGINES = ("inprocess", "distributed")
@@ -96,8 +96,11 @@ BASELINE_SCENARIOS = (Scenario("straight", "straight"),
                       Scenario("U-turn (route turns under the swarm)", "uturn"),
                       Scenario("robots removed (3 followers crash, taken out)", "straight",
                                "removed"),
-                      Scenario("robots added (3 set down beside the swarm)", "straight", "added"))
+                      Scenario("robots added (3 set down beside the swarm)", "straight", "added"),
+                      Scenario("sensor noise (2 cm, 0.01 rad from the change)", "straight",
+                               "noise"))
 CHANGED = 3  # robots removed or added by the scenarios that change the swarm
+NOISE = (0.02, 0.01)  # range m, bearing rad (sigmas) of the "noise" scenario
 
 
 def change_step(n: int) -> int:
@@ -109,18 +112,24 @@ def scenario_plan(name: str, n: int) -> FaultPlan:
     """"removed": followers 1..3 crash at change_step and their bodies are taken out (the
     wing re-forms round the gaps); "added": the last 3 robots are not in the world at the
     start and are set down at change_step, each 1.5-4 m from a running robot (world.faults
-    Arrive). Both as in `launcher simulate --scenario` (world.faults)."""
+    Arrive); "noise": Gaussian range and bearing noise (NOISE) on every detection from
+    change_step on. All as in `launcher simulate --scenario` (world.faults)."""
     ids = tuple(range(1, 1 + CHANGED)) if name == "removed" else tuple(range(n - CHANGED, n))
     if name == "removed":
         return FaultPlan((Crash(change_step(n), ids, remove=True),))
     if name == "added":
         return FaultPlan((Arrive(change_step(n), ids),))
+    if name == "noise":
+        return FaultPlan((Noise(change_step(n), range_m=NOISE[0], bearing_rad=NOISE[1]),))
     raise ValueError(f"unknown scenario change {name!r}")
 
 
 def scenario_toml(name: str, n: int) -> str:
     """The same plan as a scenario file, for `launcher spawn --scenario`."""
     f = scenario_plan(name, n).faults[0]
+    if isinstance(f, Noise):
+        return (f'[[fault]]\nkind = "noise"\nstep = {f.step}\nrange_m = {f.range_m}\n'
+                f'bearing_rad = {f.bearing_rad}\n')
     ids = ", ".join(map(str, f.ids))  # type: ignore[union-attr]
     if name == "removed":
         return f'[[fault]]\nkind = "crash"\nids = [{ids}]\nstep = {f.step}\nremove = true\n'

@@ -225,7 +225,7 @@ def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
 
 def _short(scenario: str) -> str:
     """"U-turn (route turns ...)" -> "U-turn", "robots removed (...)" -> "removed"."""
-    return scenario.split(" (")[0].replace("robots ", "")
+    return scenario.split(" (")[0].replace("robots ", "").replace("sensor ", "")
 
 
 def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> None:

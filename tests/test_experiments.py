@@ -73,10 +73,10 @@ def test_plans() -> None:
     assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}
     bl = plan(cfg("baselines", (11,), runs=2))
     assert {s.controller for s in bl} == set(CONTROLLERS)
-    assert len(bl) == 4 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
+    assert len(bl) == 5 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
     assert {s.route for s in bl} == {"straight", "uturn"}
     changed = [s for s in bl if s.faults]
-    assert {s.faults for s in changed} == {"removed", "added"}
+    assert {s.faults for s in changed} == {"removed", "added", "noise"}
     assert all(s.steps == change_step(11) + 800 for s in changed)
 
 
@@ -89,7 +89,7 @@ def test_the_swarm_changing_scenarios(tmp_path: Path) -> None:
     (late,) = scenario_plan("added", 11).faults
     assert isinstance(late, Arrive) and late.ids == (8, 9, 10) and late.step == 700
     assert "remove = true" in scenario_toml("removed", 11)
-    for name in ("removed", "added"):  # the distributed engine gets the same plan
+    for name in ("removed", "added", "noise"):  # the distributed engine gets the same plan
         f = tmp_path / f"{name}.toml"
         f.write_text(scenario_toml(name, 11))
         assert load_scenario(f) == scenario_plan(name, 11)
