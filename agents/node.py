@@ -39,6 +39,7 @@ class NodeConfig:
     route: str
     behaviour: str
     tuning: str
+    error_filter: float
     idle_timeout_s: float
     parent_pid: int | None
     noop: bool = False
@@ -53,13 +54,15 @@ def parse(argv: list[str] | None) -> NodeConfig:
     p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
     p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     p.add_argument("--tuning", choices=TUNINGS, default="bso")
+    p.add_argument("--error-filter", type=float, default=1.0)
     p.add_argument("--idle-timeout", type=float, default=60.0)
     p.add_argument("--noop", action="store_true",
                    help="benchmark ceiling: answer every inbox with one canned outbox")
     a = p.parse_args(argv)
     check_bus_arguments(p, a)
     return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
-                      a.leader_id, a.route, a.behaviour, a.tuning, a.idle_timeout,
+                      a.leader_id, a.route, a.behaviour, a.tuning, a.error_filter,
+                      a.idle_timeout,
                       a.parent_pid, a.noop)
 
 
@@ -70,7 +73,8 @@ def run(cfg: NodeConfig) -> int:
 
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
-    robot = Robot(cfg.robot_id, make_config(cfg.route, cfg.behaviour, cfg.tuning), cfg.seed,
+    robot = Robot(cfg.robot_id, make_config(cfg.route, cfg.behaviour, cfg.tuning,
+                                            cfg.error_filter), cfg.seed,
                   leader=cfg.robot_id == cfg.leader_id)
     inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
     heard = [time.monotonic()]  # when the world's status was last heard

@@ -63,6 +63,9 @@ class RobotConfig:
     tuner: TunerConfig = field(default_factory=TunerConfig)
     route: tuple[tuple[float, float], ...] = field(default_factory=straight_route)
     leader_speed_mps: float = LEADER_SPEED_MPS
+    # weight of a new measurement of the slot error (x, y) against its prediction from the
+    # last estimate, my own move and the slot velocity estimated; 1 = no filter (the paper)
+    error_filter: float = 1.0
 
     def __post_init__(self) -> None:
         if self.behaviour not in BEHAVIOURS:
@@ -73,14 +76,17 @@ class RobotConfig:
             raise ValueError("fixed_gains needs 9 values")
         if not 0 < self.leader_speed_mps <= self.v_max_mps:
             raise ValueError("leader speed must be in (0, v_max]")
+        if not 0 < self.error_filter <= 1:
+            raise ValueError(f"error filter must be in (0, 1], got {self.error_filter}")
 
 
 def make_config(route: str = "straight", behaviour: str = "formation",
-                tuning: str = "bso") -> RobotConfig:
+                tuning: str = "bso", error_filter: float = 1.0) -> RobotConfig:
     """The robot configuration of a run, from the options every engine shares."""
     from agents.route import named_route
 
-    return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning)
+    return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning,
+                       error_filter=error_filter)
 
 
 class SlotVelocityEstimator:
@@ -349,6 +355,7 @@ class Robot:
         """Incremental PID on error e with BSO-tuned (or fixed) gains."""
         if e is None or slot_heading is None:
             return self._untracked(None, heading)
+        dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
         if new_target or self.last_error is None:
             self.reapproach = self.reapproach_arrived = False
             self.formed = False
@@ -356,8 +363,12 @@ class Robot:
             self.vel_est.reset()
             if self.tuner is not None:
                 self.tuner.restart()
-        dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
-        self.vel_est.update(e, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
+        elif self.cfg.error_filter < 1.0:
+            e_raw = e
+            e = self._filtered(e, self.last_error, dtheta)
+            self.vel_est.update(e_raw, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
+        if not (self.cfg.error_filter < 1.0 and not new_target and self.last_error is not None):
+            self.vel_est.update(e, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
         if self._needs_reapproach(e):
             return self._reapproach(e)
         gains = self.fixed
@@ -371,6 +382,20 @@ class Robot:
         self.formed = err < FORMED_IN_M or (self.formed and err < FORMED_OUT_M)
         self.goal_bearing = math.atan2(e[1], e[0])
         return self.pid.command(gains, e)
+
+    def _filtered(self, e: tuple[float, float, float], prev: tuple[float, float, float],
+                  dtheta: float) -> tuple[float, float, float]:
+        """The slot error with noisy detections smoothed (cfg.error_filter < 1): last tick's
+        estimate moved by the slot's estimated velocity and by my own move (v_prev forward,
+        then dtheta), blended with this tick's measurement. e_theta (broadcast heading and
+        compass) is not filtered."""
+        dt = self.cfg.dt_s
+        x = prev[0] + self.vel_est.vel[0] * dt - self.pid.v_prev * dt
+        y = prev[1] + self.vel_est.vel[1] * dt
+        c, s = math.cos(dtheta), math.sin(dtheta)
+        px, py = c * x + s * y, -s * x + c * y
+        a = self.cfg.error_filter
+        return (px + a * (e[0] - px), py + a * (e[1] - py), e[2])
 
     def route_over(self) -> bool:
         """The leader's relayed progress is at the route's end (within its stopping

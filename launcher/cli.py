@@ -67,6 +67,10 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--tuning", choices=TUNINGS, default="bso",
                    help="bso: online BSO-OS gains (the paper); fixed: a fixed set; pso, random: "
                    "baseline online tuners")
+    p.add_argument("--error-filter", type=_unit_float("--error-filter"), default=1.0,
+                   metavar="A", help="weight of a new slot-error measurement against its "
+                   "prediction (default 1: no filter, as in the paper; 0.3 for noisy sensors, "
+                   "docs/method.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -142,7 +146,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
 
 def robot_config(args: argparse.Namespace) -> RobotConfig:
-    return make_config(args.route, args.behaviour, args.tuning)
+    return make_config(args.route, args.behaviour, args.tuning, args.error_filter)
 
 
 def _out_dir(args: argparse.Namespace, command: str) -> Path:
@@ -177,6 +181,18 @@ def _command_line() -> str:
     return command_line()
 
 
+def _unit_float(name: str):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not 0 < v <= 1:
+            raise argparse.ArgumentTypeError(f"{name} must be in (0, 1], got {text}")
+        return v
+    return parse
+
+
 def _positive_float(name: str):  # type: ignore[no-untyped-def]
     def parse(text: str) -> float:
         try:
@@ -196,7 +212,8 @@ def cmd_spawn(args: argparse.Namespace) -> int:
     out = _out_dir(args, "spawn")
     return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
                              route=args.route, behaviour=args.behaviour, tuning=args.tuning,
-                             rate_hz=args.rate, quiet=args.quiet, noop=args.noop,
+                             error_filter=args.error_filter, rate_hz=args.rate,
+                             quiet=args.quiet, noop=args.noop,
                              zygote=not args.no_zygote, record=not args.no_record,
                              record_inboxes=args.record_inboxes,
                              command_line=_command_line(), faults=plan))
@@ -230,8 +247,8 @@ def cmd_world(args: argparse.Namespace) -> int:
     out = _out_dir(args, "world")
     argv = ["--run", args.run, *_bus_args(args), "--n", str(args.n), "--steps",
             str(args.steps), "--seed", str(args.seed), "--route", args.route, "--behaviour",
-            args.behaviour, "--tuning", args.tuning, "--out", str(out),
-            "--ready-timeout", str(args.ready_timeout)]
+            args.behaviour, "--tuning", args.tuning, "--error-filter", str(args.error_filter),
+            "--out", str(out), "--ready-timeout", str(args.ready_timeout)]
     if args.rate is not None:
         argv += ["--rate", str(args.rate)]
     if args.wait_recorder:
@@ -270,7 +287,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
         argv = [sys.executable, "-m", "agents.node", "--id", str(i), "--run", args.run,
                 *_bus_args(args), "--seed", str(args.seed), "--route", args.route,
                 "--behaviour", args.behaviour, "--tuning", args.tuning,
-                "--parent-pid", str(os.getpid())]
+                "--error-filter", str(args.error_filter), "--parent-pid", str(os.getpid())]
         procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
     try:
         codes = [p.wait() for p in procs]
@@ -457,6 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--route", choices=ROUTE_NAMES, default="straight")
     ro.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     ro.add_argument("--tuning", choices=TUNINGS, default="bso")
+    ro.add_argument("--error-filter", type=_unit_float("--error-filter"), default=1.0,
+                    metavar="A", help="as for simulate")
     _add_bus_options(ro)
     ro.set_defaults(func=cmd_robots)
     from launcher.faultexp import SCENARIOS

@@ -57,7 +57,7 @@ class RunConfig:
         r = self.robot
         return {"n_robots": self.n_robots, "steps": self.steps, "seed": self.seed,
                 "dt_s": r.dt_s, "route": self.route, "behaviour": r.behaviour,
-                "tuning": r.tuning}
+                "tuning": r.tuning, "error_filter": r.error_filter}
 
 
 StepHook = Callable[[int, float], None]

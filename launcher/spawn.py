@@ -183,6 +183,7 @@ class SpawnConfig:
     route: str = "straight"
     behaviour: str = "formation"
     tuning: str = "bso"
+    error_filter: float = 1.0  # agents.robot.RobotConfig.error_filter
     rate_hz: float | None = None
     quiet: bool = False
     zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
@@ -215,7 +216,8 @@ class Supervisor:
     def _common_args(self, endpoint: str) -> list[str]:
         c = self.cfg
         return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
-                "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning]
+                "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning,
+                "--error-filter", str(c.error_filter)]
 
     def _start(self, role: str, rid: int | None, argv: list[str], stdin: int | None = None,
                pass_fds: tuple[int, ...] = ()) -> Child:
@@ -305,6 +307,7 @@ class Supervisor:
         c = self.cfg
         conf = {"mode": "distributed", "n_robots": c.n, "steps": c.steps, "seed": c.seed,
                 "route": c.route, "behaviour": c.behaviour, "tuning": c.tuning,
+                "error_filter": c.error_filter,
                 "clock": "lockstep" if c.rate_hz is None else f"realtime {c.rate_hz} Hz",
                 "zygote": c.zygote, "noop": c.noop, "run_id": self.run_id,
                 "command_line": c.command_line or "(library)",

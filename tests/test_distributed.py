@@ -32,6 +32,29 @@ def max_pose_diff(a: dict, b: dict) -> float:  # type: ignore[type-arg]
     return max(abs(x - y) for k in a for x, y in zip(a[k], b[k], strict=True))
 
 
+def test_spawn_with_noise_and_error_filter_equals_simulate(tmp_path: Path) -> None:
+    """--error-filter reaches the robot processes: under sensor noise (a seeded world
+    draw), the distributed run equals the in-process one with the same filter, and differs
+    from the unfiltered one."""
+    from dataclasses import replace
+
+    from agents.robot import make_config
+    from world.faults import FaultPlan, Noise
+
+    scen = tmp_path / "noise.toml"
+    scen.write_text('[[fault]]\nkind = "noise"\nstep = 0\nrange_m = 0.02\nbearing_rad = 0.01\n')
+    rc, s = spawn(tmp_path / "d", "--n", "5", "--steps", "300", "--seed", "2",
+                  "--error-filter", "0.3", "--scenario", str(scen))
+    assert rc == 0 and s["error_filter"] == 0.3
+    plan = FaultPlan((Noise(0, 0.02, 0.01),))
+    ref = run_inprocess(RunConfig(5, 300, 2, robot=make_config(error_filter=0.3)), None,
+                        plan=plan)
+    assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
+    raw = run_inprocess(RunConfig(5, 300, 2), None, plan=plan)
+    assert max_pose_diff(raw["final_poses"], ref["final_poses"]) > 1e-3
+    assert replace(make_config(), error_filter=1.0) == make_config()
+
+
 def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
     rc, s = spawn(tmp_path / "d", "--n", "7", "--steps", "1000", "--seed", "2")
     assert rc == 0

@@ -73,6 +73,7 @@ def test_robot_stream_depends_on_seed_and_id_only() -> None:
     (["--route", "zigzag"], "invalid choice: 'zigzag'"),
     (["--seed", "x"], "--seed must be an integer"),
     (["--bogus"], "unrecognized arguments"),
+    (["--error-filter", "0"], "--error-filter must be in (0, 1]"),
 ])
 def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "simulate", *args],

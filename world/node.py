@@ -55,6 +55,7 @@ class WorldNodeConfig:
     route: str
     behaviour: str
     tuning: str
+    error_filter: float
     rate_hz: float | None
     out: Path | None
     ready_timeout_s: float
@@ -201,6 +202,7 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
     p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     p.add_argument("--tuning", choices=TUNINGS, default="bso")
+    p.add_argument("--error-filter", type=float, default=1.0)
     p.add_argument("--rate", type=float, default=None, help="real-time ticks per second")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--ready-timeout", type=float, default=30.0)
@@ -214,7 +216,7 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     check_bus_arguments(p, a)
     plan = FaultPlan() if a.faults is None else FaultPlan.from_json(a.faults.read_text())
     return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,
-                           a.seed, a.route, a.behaviour, a.tuning, a.rate, a.out,
+                           a.seed, a.route, a.behaviour, a.tuning, a.error_filter, a.rate, a.out,
                            a.ready_timeout, a.parent_pid, a.wait_recorder,
                            plan.check(a.n, a.steps), a.control_fd)
 
@@ -249,7 +251,7 @@ def run(cfg: WorldNodeConfig) -> int:
 
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
-    robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning)
+    robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning, cfg.error_filter)
     world = World(WorldConfig(n_robots=cfg.n, dt_s=robot_cfg.dt_s), cfg.seed,
                   cfg.faults.late_ids())
     counters = Counters()
@@ -364,7 +366,8 @@ def run(cfg: WorldNodeConfig) -> int:
         summary = log.summary(
             {"mode": "distributed", "n_robots": cfg.n, "steps": ticks_done, "seed": cfg.seed,
              "dt_s": robot_cfg.dt_s, "route": cfg.route, "behaviour": cfg.behaviour,
-             "tuning": cfg.tuning, "clock": "lockstep" if period is None else
+             "tuning": cfg.tuning, "error_filter": cfg.error_filter,
+             "clock": "lockstep" if period is None else
              f"realtime {cfg.rate_hz} Hz", "interrupted": ticks_done < cfg.steps},
             world.poses,
             {"steps_per_s": ticks_done / wall if wall > 0 else 0.0, "wall_s": wall,

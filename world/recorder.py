@@ -79,6 +79,7 @@ def parse(argv: list[str] | None) -> RecorderConfig:
     p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
     p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
     p.add_argument("--tuning", choices=TUNINGS, default="bso")
+    p.add_argument("--error-filter", type=float, default=1.0)  # the robots' (not used here)
     p.add_argument("--out", type=Path, required=True, help="the .rrd file to write")
     p.add_argument("--config-json", default="{}", help="run configuration to log (JSON)")
     p.add_argument("--inboxes", type=_inboxes,

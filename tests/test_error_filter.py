@@ -1,0 +1,51 @@
+"""The optional slot-error filter (RobotConfig.error_filter): its prediction and its effect
+on noise, on the Robot's own method (pure)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agents.robot import Robot, RobotConfig
+
+
+def robot(a: float) -> Robot:
+    return Robot(1, RobotConfig(error_filter=a), 1, leader=False)
+
+
+def test_prediction_follows_my_own_move() -> None:
+    """A still slot 1 m ahead; I drove 0.05 m forward and turned 0.1 rad: the prediction
+    (a tiny weight on the measurement) is the slot where it now is in my frame."""
+    r = robot(1e-9)
+    r.pid.v_prev = 0.5
+    x, y, th = r._filtered((5.0, 5.0, 0.2), (1.0, 0.0, 0.3), 0.1)
+    px, py = 1.0 - 0.05, 0.0
+    c, s = math.cos(0.1), math.sin(0.1)
+    assert x == pytest.approx(c * px + s * py, abs=1e-6)
+    assert y == pytest.approx(-s * px + c * py, abs=1e-6)
+    assert th == 0.2  # e_theta (headings) is never filtered
+
+
+def test_filter_cuts_measurement_noise() -> None:
+    """Still robot, still slot, 2 cm noise: the estimate's spread is about
+    sqrt(a / (2 - a)) of the measurement's (an exponential filter), and unbiased."""
+    rng = np.random.default_rng(5)
+    r = robot(0.3)
+    est = (0.7, 0.7, 0.0)
+    xs = []
+    for _ in range(4000):
+        meas = (0.7 + rng.normal(0, 0.02), 0.7 + rng.normal(0, 0.02), 0.0)
+        est = r._filtered(meas, est, 0.0)
+        xs.append(est[0])
+    sd = float(np.std(xs[100:]))
+    assert sd == pytest.approx(0.02 * math.sqrt(0.3 / 1.7), rel=0.15)
+    assert abs(float(np.mean(xs[100:])) - 0.7) < 0.003
+
+
+def test_default_is_no_filter_and_bad_weights_are_refused() -> None:
+    assert RobotConfig().error_filter == 1.0
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match="error filter must be in"):
+            RobotConfig(error_filter=bad)
