@@ -40,6 +40,11 @@ REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the sl
 ROUTE_END_M = 0.1  # progress this close to the route's length: the route is over
 FORMED_IN_M = 0.5  # tracking error below which a robot counts as in formation ...
 FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
+# with the slot-error filter on (noisy sensing): at a still slot, a formed robot does not
+# move forward unless the filtered e_x exceeds this many spreads of its noise (v >= 0 clips
+# the backward half of every noise kick, so without it robots creep past still slots)
+DEADBAND_SIGMAS = 3.0
+NOISE_EMA = 0.02  # weight of a new squared innovation in the sensor-noise estimate
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
@@ -154,6 +159,7 @@ class Robot:
         self.formed = False
         self.formed_tick = -(10**9)  # last tick I was in formation
         self.still_ticks = 0
+        self.noise_var = 0.0  # estimated variance of a slot-error measurement (m^2, per axis)
         self.lid = -1  # id of the leader whose heading I relay (-1 none)
         self.view = LeaderView(robot_id, leader)  # claims heard, elections (agents.election)
         self.events: list[str] = []  # what happened to my role this tick (telemetry)
@@ -381,7 +387,17 @@ class Robot:
         err = math.hypot(e[0], e[1])
         self.formed = err < FORMED_IN_M or (self.formed and err < FORMED_OUT_M)
         self.goal_bearing = math.atan2(e[1], e[0])
-        return self.pid.command(gains, e)
+        v, w = self.pid.command(gains, e)
+        if self.cfg.error_filter < 1.0 and self.formed and e[0] < self._deadband_m() \
+                and self.route_over() and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS:
+            v = 0.0  # noisy sensing, still slot, not clearly behind it: do not creep past it
+        return (v, w)
+
+    def _deadband_m(self) -> float:
+        """DEADBAND_SIGMAS times the spread of the filtered slot error, from the measured
+        innovation spread (an exponential filter of weight A keeps sqrt(A / (2 - A)))."""
+        a = self.cfg.error_filter
+        return DEADBAND_SIGMAS * math.sqrt(self.noise_var * a / (2.0 - a))
 
     def _filtered(self, e: tuple[float, float, float], prev: tuple[float, float, float],
                   dtheta: float) -> tuple[float, float, float]:
@@ -395,7 +411,9 @@ class Robot:
         c, s = math.cos(dtheta), math.sin(dtheta)
         px, py = c * x + s * y, -s * x + c * y
         a = self.cfg.error_filter
-        return (px + a * (e[0] - px), py + a * (e[1] - py), e[2])
+        dx, dy = e[0] - px, e[1] - py
+        self.noise_var += NOISE_EMA * (0.5 * (dx * dx + dy * dy) - self.noise_var)
+        return (px + a * dx, py + a * dy, e[2])
 
     def route_over(self) -> bool:
         """The leader's relayed progress is at the route's end (within its stopping

@@ -42,6 +42,11 @@ def test_filter_cuts_measurement_noise() -> None:
     sd = float(np.std(xs[100:]))
     assert sd == pytest.approx(0.02 * math.sqrt(0.3 / 1.7), rel=0.15)
     assert abs(float(np.mean(xs[100:])) - 0.7) < 0.003
+    # the innovation spread estimates the measurement noise (plus the estimate's own spread)
+    assert math.sqrt(r.noise_var) == pytest.approx(0.02 * math.sqrt(1 + 0.3 / 1.7), rel=0.2)
+    # and sets the deadband at still slots: 3 spreads of the filtered error
+    r.noise_var = 0.02**2
+    assert r._deadband_m() == pytest.approx(3 * 0.02 * math.sqrt(0.3 / 1.7))
 
 
 def test_default_is_no_filter_and_bad_weights_are_refused() -> None:
