@@ -4,8 +4,9 @@ Range and bearing noise (Gaussian sigmas) is switched on at step 300 of an N = 1
 run (before the swarm has formed, at ~40 s) and stays on; the leader's route ends at ~85 s,
 so the 1500 steps include 65 s of a standing formation, where noise does the most harm.
 For each noise level, controller (BSO-OS online, random search online, the best fixed set)
-and filter weight (1 = none, the paper; 0.3: filter and still-slot deadband), `--seeds` runs; reported: how many converge (error under 0.1 m for good and a
-valid V) and the error over the last 100 steps.
+and filter weight (1 = none, the paper; 0.3: filter and still-slot deadband), `--seeds`
+runs; reported: how many converge (error under 0.1 m for good and a valid V) and the error
+over the last 100 steps.
 
     python scripts/noise_filter.py [--seeds 5] [--jobs 2] [--steps 1500]
 
