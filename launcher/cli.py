@@ -181,28 +181,25 @@ def _command_line() -> str:
     return command_line()
 
 
-def _unit_float(name: str):  # type: ignore[no-untyped-def]
+def _float_in(name: str, lo: float, hi: float, what: str):  # type: ignore[no-untyped-def]
+    """An argparse type: a float with lo < v <= hi, else one line saying `what`."""
     def parse(text: str) -> float:
         try:
             v = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not 0 < v <= 1:
-            raise argparse.ArgumentTypeError(f"{name} must be in (0, 1], got {text}")
+        if not lo < v <= hi:
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text}")
         return v
     return parse
+
+
+def _unit_float(name: str):  # type: ignore[no-untyped-def]
+    return _float_in(name, 0.0, 1.0, "in (0, 1]")
 
 
 def _positive_float(name: str):  # type: ignore[no-untyped-def]
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (v > 0 and v < 1e6):
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text}")
-        return v
-    return parse
+    return _float_in(name, 0.0, 1e6, "> 0")
 
 
 def cmd_spawn(args: argparse.Namespace) -> int:
