@@ -59,6 +59,8 @@ def parse(argv: list[str] | None) -> NodeConfig:
     p.add_argument("--noop", action="store_true",
                    help="benchmark ceiling: answer every inbox with one canned outbox")
     a = p.parse_args(argv)
+    if not 0 < a.error_filter <= 1:
+        p.error(f"--error-filter must be in (0, 1], got {a.error_filter}")
     check_bus_arguments(p, a)
     return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
                       a.leader_id, a.route, a.behaviour, a.tuning, a.error_filter,

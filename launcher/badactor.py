@@ -29,7 +29,7 @@ import threading
 from typing import Any
 
 from wire import keys
-from wire.messages import decode_inbox, encode, outbox_message
+from wire.messages import SCHEMA_VERSION, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
 from wire.zsession import add_bus_arguments, check_bus_arguments
 from world.kinematics import V_MAX_MPS, W_MAX_RPS
@@ -59,7 +59,7 @@ def spoof_outbox(target: int, tick: int, heading: float, seq: int) -> bytes:
 
 
 def forged_inbox(target: int, m: int) -> bytes:
-    return encode({"schema": 1, "kind": "in", "to": target, "seq": FAR_TICK + m,
+    return encode({"schema": SCHEMA_VERSION, "kind": "in", "to": target, "seq": FAR_TICK + m,
                    "tick": FAR_TICK + m, "t": 0.0, "heading": 0.0, "det": [], "bc": []})
 
 

@@ -266,7 +266,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     out = _out_dir(args, "world")
     conf = {"mode": "distributed", "n_robots": args.n, "steps": args.steps, "seed": args.seed,
             "route": args.route, "behaviour": args.behaviour, "tuning": args.tuning,
-            "run_id": args.run, "command_line": _command_line()}
+            "error_filter": args.error_filter, "run_id": args.run, "command_line": _command_line()}
     inboxes = "all" if args.record_inboxes is None else ",".join(map(str, args.record_inboxes))
     return recorder.main(["--run", args.run, *_bus_args(args), "--n", str(args.n), "--seed",
                           str(args.seed), "--route", args.route, "--behaviour", args.behaviour,

@@ -36,8 +36,6 @@ def test_spawn_with_noise_and_error_filter_equals_simulate(tmp_path: Path) -> No
     """--error-filter reaches the robot processes: under sensor noise (a seeded world
     draw), the distributed run equals the in-process one with the same filter, and differs
     from the unfiltered one."""
-    from dataclasses import replace
-
     from agents.robot import make_config
     from world.faults import FaultPlan, Noise
 
@@ -52,7 +50,6 @@ def test_spawn_with_noise_and_error_filter_equals_simulate(tmp_path: Path) -> No
     assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
     raw = run_inprocess(RunConfig(5, 300, 2), None, plan=plan)
     assert max_pose_diff(raw["final_poses"], ref["final_poses"]) > 1e-3
-    assert replace(make_config(), error_filter=1.0) == make_config()
 
 
 def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:

@@ -15,17 +15,28 @@ def robot(a: float) -> Robot:
     return Robot(1, RobotConfig(error_filter=a), 1, leader=False)
 
 
-def test_prediction_follows_my_own_move() -> None:
-    """A still slot 1 m ahead; I drove 0.05 m forward and turned 0.1 rad: the prediction
-    (a tiny weight on the measurement) is the slot where it now is in my frame."""
+def test_prediction_follows_my_own_move_and_the_slots() -> None:
+    """The prediction (a tiny weight on the measurement) is where the slot now is in my
+    frame: it moved 0.1 s at its estimated velocity (in my previous frame), I drove 0.05 m
+    forward and turned 0.1 rad. Checked against the slot-velocity estimator, which maps a
+    current error back into the previous frame: the two must be inverses."""
+    from agents.robot import SlotVelocityEstimator
+
     r = robot(1e-9)
     r.pid.v_prev = 0.5
-    x, y, th = r._filtered((5.0, 5.0, 0.2), (1.0, 0.0, 0.3), 0.1)
-    px, py = 1.0 - 0.05, 0.0
+    r.vel_est.vel = (0.2, -0.1)
+    x, y, th = r._filtered((5.0, 5.0, 0.2), (1.0, 0.3, 0.3), 0.1)
+    px, py = 1.0 + 0.02 - 0.05, 0.3 - 0.01
     c, s = math.cos(0.1), math.sin(0.1)
     assert x == pytest.approx(c * px + s * py, abs=1e-6)
     assert y == pytest.approx(-s * px + c * py, abs=1e-6)
     assert th == 0.2  # e_theta (headings) is never filtered
+    est = SlotVelocityEstimator()
+    est.update((1.0, 0.3, 0.3), 0.0, 0.5, 0.0, 0.1)
+    est.update((x, y, 0.2), 0.0, 0.5, 0.1, 0.1)  # what the estimator infers from it
+    a = 0.3  # its EMA weight on the first sample, from a zero start
+    assert est.vel[0] / a == pytest.approx(c * 0.2 + s * -0.1, abs=1e-6)
+    assert est.vel[1] / a == pytest.approx(-s * 0.2 + c * -0.1, abs=1e-6)
 
 
 def test_filter_cuts_measurement_noise() -> None:

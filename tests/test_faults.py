@@ -68,6 +68,8 @@ BAD_SCENARIOS = [
      'step = 10\nsrc = [2]', "robot 2 arrives only at step 50"),
     ('[[fault]]\nkind = "arrive"\nids = [2]\nstep = 50\n[[fault]]\nkind = "arrive"\n'
      'ids = [2, 3]\nstep = 60', "robot 2 already arrives at step 50"),
+    ('[[fault]]\nkind = "crash"\nids = [2]\nstep = 50\nremove = true\n[[fault]]\n'
+     'kind = "arrive"\nids = [2]\nstep = 50', "robot 2 arrives only at step 50"),
     ("this is = not toml [", "not TOML"),
     ("[run]\nn = 3", "unknown top-level key 'run'"),
 ]
@@ -251,6 +253,18 @@ def test_arriving_robots_are_absent_then_set_down_beside_the_swarm() -> None:
     world2, _, evs2 = run(4)
     assert evs2[0]["detail"] == ev["detail"] and (world2.poses == world.poses).all()
     assert run(5)[2][0]["detail"]["poses"] != ev["detail"]["poses"]
+    # nobody running to be set down beside: the arrival is skipped, and a later crash and
+    # restart of that robot leave it out (no robot served without a body)
+    from world.faults import Pause, Restart
+
+    plan = FaultPlan((Pause(5, (0, 1, 2, 3, 5), until=50), Arrive(10, (4,)),
+                      Crash(20, (4,)), Restart(30, (4,)))).check(6, 100)
+    w = World(WorldConfig(n_robots=6), 4, plan.late_ids())
+    fr = FaultRunner(plan, w, 4)
+    evs = [e for k in range(40) for e in fr.begin_tick(k)]
+    skipped = [e for e in evs if e["kind"] == "arrive"][0]
+    assert skipped["ids"] == [] and skipped["detail"]["skipped"] == [4]
+    assert fr.state[4] == "absent" and not w.present[4] and 4 not in fr.stepped
     # where they were set down, against the bodies at tick 30 (replayed without them)
     world3 = World(WorldConfig(n_robots=6), 4, (4, 5))
     for _ in range(30):

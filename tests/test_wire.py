@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from wire.messages import (
     MAX_MESSAGE_BYTES,
+    SCHEMA_VERSION,
     WireError,
     decode_inbox,
     decode_outbox,
@@ -53,15 +54,15 @@ def test_preencoded_inbox_equals_plain_encoding() -> None:
 def test_round_trips_are_identity() -> None:
     msg = outbox()
     dec = decode_outbox(encode(msg), expect_id=4)
-    assert {"schema": 1, "kind": "out", **dec} == msg
+    assert {"schema": SCHEMA_VERSION, "kind": "out", **dec} == msg
     dec_in = decode_inbox(encode(inbox()), expect_to=4)
-    assert {"schema": 1, "kind": "in", **dec_in} == inbox()
+    assert {"schema": SCHEMA_VERSION, "kind": "in", **dec_in} == inbox()
     assert decode_inbox(encode(inbox()), check_content=False) == dec_in
 
 
 @pytest.mark.parametrize("bad", [
     b"\xc1garbage",
-    encode({**outbox(), "schema": 2}),
+    encode({**outbox(), "schema": SCHEMA_VERSION + 1}),
     encode(outbox(cmd=[math.nan, 0.0])),
     encode(outbox(cmd=[math.inf, 0.0])),
     encode(outbox(cmd=[True, 0.0])),

@@ -1,12 +1,12 @@
 """The two messages of a tick, as msgpack maps, and their checked decoders.
 
 inbox  (world -> robot i, one per tick): what robot i may know this tick.
-    {"schema": 1, "kind": "in", "to": i, "seq": n, "tick": k, "t": sim time s,
+    {"schema": 2, "kind": "in", "to": i, "seq": n, "tick": k, "t": sim time s,
      "heading": own compass heading rad,
      "det": [[j, range m, bearing rad], ...],      # robots within sensor range
      "bc":  [[j, broadcast], ...]}                 # broadcasts of exactly those robots
 outbox (robot i -> world, one per tick): the robot's command, broadcast and telemetry.
-    {"schema": 1, "kind": "out", "id": i, "seq": n, "tick": k, "cmd": [v, w],
+    {"schema": 2, "kind": "out", "id": i, "seq": n, "tick": k, "cmd": [v, w],
      "bc": broadcast, "tel": telemetry}
 broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
             "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
@@ -31,7 +31,7 @@ from typing import Any
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: broadcast fields chain, wll, wlr and world/tick "absent" (session 3-4)
 MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all in range
 MAX_ROBOTS = 4096
 MAX_ID = 65535

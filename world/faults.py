@@ -373,10 +373,10 @@ def _check_timeline(faults: tuple[Fault, ...]) -> None:
     for f in sorted(faults, key=lambda f: f.step):  # stable: plan order within a step
         where = f"{kind_of(f)} at step {f.step}"
         early = [j for j in _named(f) if not isinstance(f, Arrive)
-                 and f.step < arrives.get(j, -1)]
+                 and f.step <= arrives.get(j, -1)]
         if early:
             raise FaultError(f"{where}: robot {early[0]} arrives only at step "
-                             f"{arrives[early[0]]}")
+                             f"{arrives[early[0]]}; name it after that")
         if isinstance(f, Crash):
             if f.ids == LEADER:
                 if leader_crash_before is None:
@@ -592,7 +592,7 @@ class FaultRunner:
         detail: dict[str, Any] = {}
         if isinstance(f, Crash):
             want = self._resolve(f.ids)
-            ids = [i for i in want if self.state[i] != "crashed"]
+            ids = [i for i in want if self.state[i] not in ("crashed", "absent")]
             for i in ids:
                 self.state[i] = "crashed"
             if f.remove:
@@ -601,7 +601,8 @@ class FaultRunner:
                     self.removed.add(i)
             detail = {"remove": f.remove, "leader": f.ids == LEADER}
             if len(ids) < len(want) or not want:
-                detail["skipped"] = "no robot claims to lead" if not want else "already crashed"
+                detail["skipped"] = ("no robot claims to lead" if not want
+                                     else "already crashed or not arrived")
         elif isinstance(f, Pause) and kind == "pause":
             ids = [i for i in self._resolve(f.ids) if self.state[i] == "running"]
             for i in ids:
@@ -633,8 +634,8 @@ class FaultRunner:
             self.world.cfg = dataclasses.replace(self.world.cfg, sensor=sensor)
             detail = {"range_m": sensor.range_noise_m, "bearing_rad": sensor.bearing_noise_rad}
         elif isinstance(f, Arrive):
-            ids = list(f.ids)
             detail = self._arrive(f, a.index, k)
+            ids = [int(i) for i in detail["poses"]]
         elif isinstance(f, BadActor):
             ids = [f.target]
             detail = {"mode": f.mode, "count": f.count}
@@ -652,6 +653,8 @@ class FaultRunner:
         poses: dict[str, list[float]] = {}
         anchors: dict[str, int] = {}
         for i in f.ids:
+            if self.state[i] != "absent":
+                continue  # cannot happen with a checked plan (no fault names it before)
             running = [j for j, s in self.state.items() if s == "running" and w.present[j]]
             spot = None
             for _ in range(ARRIVE_TRIES if running else 0):

@@ -213,6 +213,8 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
     p.add_argument("--control-fd", type=int, default=None,
                    help="pipe to the launcher for process-level fault actions")
     a = p.parse_args(argv)
+    if not 0 < a.error_filter <= 1:
+        p.error(f"--error-filter must be in (0, 1], got {a.error_filter}")
     check_bus_arguments(p, a)
     plan = FaultPlan() if a.faults is None else FaultPlan.from_json(a.faults.read_text())
     return WorldNodeConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.steps,

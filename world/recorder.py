@@ -87,6 +87,8 @@ def parse(argv: list[str] | None) -> RecorderConfig:
     p.add_argument("--control-stdin", action="store_true",
                    help="supervised: events and the end come as JSON lines on stdin")
     a = p.parse_args(argv)
+    if not 0 < a.error_filter <= 1:
+        p.error(f"--error-filter must be in (0, 1], got {a.error_filter}")
     check_bus_arguments(p, a)
     try:
         conf = json.loads(a.config_json)
