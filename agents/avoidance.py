@@ -26,8 +26,9 @@ HEAD_ON_RAD = 0.2  # a robot within this bearing of dead ahead is passed on the 
 
 
 def speed_cap(neighbours: Iterable[tuple[float, float]], dt_s: float,
-              d_safe_m: float = SAFE_DISTANCE_M + MARGIN_M) -> float:
-    """Largest forward speed allowed by the (range, bearing) of the sensed robots."""
+              d_safe_m: float = SAFE_DISTANCE_M + MARGIN_M, extra_m: float = 0.0) -> float:
+    """Largest forward speed allowed by the (range, bearing) of the sensed robots; `extra_m`
+    is kept on top of every limit (noisy ranges: the robot's estimate of their spread)."""
     cap = math.inf
     for rng, brg in neighbours:
         c = math.cos(brg)
@@ -37,7 +38,7 @@ def speed_cap(neighbours: Iterable[tuple[float, float]], dt_s: float,
         # closes in only to second order): there the margin is the buffer and d_s itself
         # the limit. Exempting abeam robots outright let two robots chattering side by side
         # creep 0.4 mm closer every other tick, to 0.499 m (N = 51, seed 8)
-        floor = d_safe_m if c > ABEAM_COS else SAFE_DISTANCE_M
+        floor = (d_safe_m if c > ABEAM_COS else SAFE_DISTANCE_M) + extra_m
         cap = min(cap, max(0.0, rng - floor) / (2.0 * dt_s * c))
     return cap
 
@@ -76,7 +77,8 @@ def steer_away(neighbours: Iterable[tuple[float, float]],
 
 
 def apply(v: float, w: float, neighbours: list[tuple[float, float]], dt_s: float,
-          w_max: float, goal_bearing: float | None = None) -> tuple[float, float]:
+          w_max: float, goal_bearing: float | None = None,
+          extra_m: float = 0.0) -> tuple[float, float]:
     """(v, w) after the speed cap and the steering term: the wanted turn rate is blended,
     by the closest robot's proximity, with the turn onto the tangent past it (the one
     towards `goal_bearing`, where the robot heads, rad in its frame, if given)."""
@@ -91,10 +93,10 @@ def apply(v: float, w: float, neighbours: list[tuple[float, float]], dt_s: float
         # neighbour blocks its way swings back and forth (deadlock)
         v = max(v, strength * CREEP_MPS)
         w_t = max(-w_max, min(w_max, TANGENT_GAIN * turn / dt_s))
-        cap = speed_cap(neighbours, dt_s)
+        cap = speed_cap(neighbours, dt_s, extra_m=extra_m)
         # blocked (the cap takes most of the speed wanted): onto the tangent alone; a blend
         # with the wanted turn could settle facing the neighbour, still (a deadlock)
         w = w_t if cap < BLOCKED_SHARE * v else (1.0 - strength) * w + strength * w_t
         return (min(v, cap), max(-w_max, min(w_max, w)))
-    v = min(v, speed_cap(neighbours, dt_s))
+    v = min(v, speed_cap(neighbours, dt_s, extra_m=extra_m))
     return (v, max(-w_max, min(w_max, w)))

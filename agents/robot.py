@@ -45,6 +45,7 @@ FORMED_OUT_M = 1.0  # ... and above which it no longer does (hysteresis)
 # the backward half of every noise kick, so without it robots creep past still slots)
 DEADBAND_SIGMAS = 3.0
 NOISE_EMA = 0.02  # weight of a new squared innovation in the sensor-noise estimate
+AVOID_SIGMAS = 2.0  # and anti-collision's speed cap keeps this many noise spreads more
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
@@ -197,7 +198,10 @@ class Robot:
         if self.cfg.behaviour == "formation":
             self._count_wings(seen)
         near = [(s.range_m, s.bearing_rad) for s in seen]
-        v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing)
+        # noisy sensing (filter on): the speed cap keeps AVOID_SIGMAS noise spreads more
+        extra = AVOID_SIGMAS * math.sqrt(self.noise_var) if self.cfg.error_filter < 1.0 else 0.0
+        v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing,
+                               extra)
         self.pid.applied(v, w)
         if self.leader:
             self.route.integrate(v, heading, self.cfg.dt_s)

@@ -26,6 +26,17 @@ def test_a_robot_ahead_at_the_safe_distance_stops_forward_motion() -> None:
     assert math.isclose(speed_cap([(0.75, 0.0)], DT), 1.0)
 
 
+def test_the_extra_noise_margin_is_kept_ahead_and_abeam() -> None:
+    """extra_m (noisy ranges) is added to every limit: ahead and nearly abeam."""
+    assert speed_cap([(D + 0.04, 0.0)], DT, extra_m=0.04) == 0.0
+    assert speed_cap([(D + 0.04, 0.0)], DT) > 0.0
+    abeam = math.acos(0.01)  # cos below ABEAM_COS: the limit there is d_s itself
+    assert speed_cap([(SAFE_DISTANCE_M + 0.04, abeam)], DT, extra_m=0.04) == 0.0
+    assert speed_cap([(SAFE_DISTANCE_M + 0.04, abeam)], DT) > 0.0
+    v, _ = apply(0.5, 0.0, [(D + 0.04, 0.0)], DT, W_MAX, extra_m=0.04)
+    assert v == 0.0
+
+
 def test_a_robot_abeam_or_behind_does_not_cap_speed() -> None:
     assert speed_cap([(D - 0.01, math.pi / 2)], DT) > 1e6
     assert speed_cap([(0.51, math.pi)], DT) == math.inf
