@@ -366,6 +366,7 @@ class Robot:
         if e is None or slot_heading is None:
             return self._untracked(None, heading)
         dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
+        e_raw = e
         if new_target or self.last_error is None:
             self.reapproach = self.reapproach_arrived = False
             self.formed = False
@@ -374,11 +375,10 @@ class Robot:
             if self.tuner is not None:
                 self.tuner.restart()
         elif self.cfg.error_filter < 1.0:
-            e_raw = e
             e = self._filtered(e, self.last_error, dtheta)
-            self.vel_est.update(e_raw, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
-        if not (self.cfg.error_filter < 1.0 and not new_target and self.last_error is not None):
-            self.vel_est.update(e, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
+        # the velocity estimator sees the raw measurement (fed the filtered one, the two fed
+        # back on each other and the formation drifted)
+        self.vel_est.update(e_raw, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
         if self._needs_reapproach(e):
             return self._reapproach(e)
         gains = self.fixed
