@@ -126,14 +126,7 @@ def scenario_plan(name: str, n: int) -> FaultPlan:
 
 def scenario_toml(name: str, n: int) -> str:
     """The same plan as a scenario file, for `launcher spawn --scenario`."""
-    f = scenario_plan(name, n).faults[0]
-    if isinstance(f, Noise):
-        return (f'[[fault]]\nkind = "noise"\nstep = {f.step}\nrange_m = {f.range_m}\n'
-                f'bearing_rad = {f.bearing_rad}\n')
-    ids = ", ".join(map(str, f.ids))  # type: ignore[union-attr]
-    if name == "removed":
-        return f'[[fault]]\nkind = "crash"\nids = [{ids}]\nstep = {f.step}\nremove = true\n'
-    return f'[[fault]]\nkind = "arrive"\nids = [{ids}]\nstep = {f.step}\n'
+    return scenario_plan(name, n).to_toml()
 
 
 @dataclass(frozen=True)

@@ -78,26 +78,13 @@ def _run_one(name: str, seed: int, out: str, engine: str) -> dict[str, Any]:
         return run_inprocess(RunConfig(N_ROBOTS, STEPS, seed), path, plan=sc.plan)
     path.mkdir(parents=True, exist_ok=True)
     scen = path / "scenario.toml"
-    scen.write_text(to_toml(sc.plan))
+    scen.write_text(sc.plan.to_toml())
     # no recording: the suite's two engines do the same work (run_inprocess records nothing)
     subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(N_ROBOTS),
                     "--steps", str(STEPS), "--seed", str(seed), "--out", str(path), "--quiet",
                     "--no-record", "--scenario", str(scen)], check=False, capture_output=True,
                    timeout=900)
     return json.loads((path / "summary.json").read_text())  # type: ignore[no-any-return]
-
-
-def to_toml(plan: FaultPlan) -> str:
-    """The plan as a scenario file (the format load_scenario reads)."""
-    lines = []
-    for f in plan.describe():
-        lines.append("[[fault]]")
-        for k, v in f.items():
-            if v is None:
-                continue
-            lines.append(f"{k} = {json.dumps(v)}")
-        lines.append("")
-    return "\n".join(lines)
 
 
 def _events(summary: dict[str, Any]) -> list[dict[str, Any] | None]:

@@ -524,9 +524,9 @@ def test_fault_suite_writes_a_table_and_plots(tmp_path: Path) -> None:
 
 def test_suite_plans_survive_the_scenario_format(tmp_path: Path) -> None:
     """`--engine distributed` hands each plan to `launcher spawn` as a scenario file."""
-    from launcher.faultexp import SUITE, to_toml
+    from launcher.faultexp import SUITE
 
     for sc in SUITE:
         f = tmp_path / f"{sc.name}.toml"
-        f.write_text(to_toml(sc.plan))
+        f.write_text(sc.plan.to_toml())
         assert load_scenario(f) == sc.plan, sc.name

@@ -169,6 +169,15 @@ class FaultPlan:
     def describe(self) -> list[dict[str, Any]]:
         return json.loads(self.to_json())  # type: ignore[no-any-return]
 
+    def to_toml(self) -> str:
+        """The plan as a scenario file (the format load_scenario reads)."""
+        lines = []
+        for f in self.describe():
+            lines.append("[[fault]]")
+            lines += [f"{k} = {json.dumps(v)}" for k, v in f.items() if v is not None]
+            lines.append("")
+        return "\n".join(lines)
+
     def has(self, *kinds: str) -> bool:
         return any(kind_of(f) in kinds for f in self.faults)
 
