@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from typing import Any, NamedTuple
 
-from agents.geometry import LEFT, NO_SIDE, RIGHT
+from model.geometry import LEFT, NO_SIDE, RIGHT
 
 AHEAD_MARGIN_M = 0.25  # < l_d = 1 m, the spacing of the V along a wing
 KEEP_AHEAD_M = -0.3  # the current target stays valid while at least this far ahead (hysteresis)

@@ -17,11 +17,11 @@ import numpy as np
 from agents import avoidance, election, formation
 from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
-from agents.geometry import L_D_M, LEFT, NO_SIDE, RIGHT, phi_d_for_side, relative_error
 from agents.pid import IncrementalPid
 from agents.route import LEADER_SPEED_MPS, RouteFollower, point_at, route_length, straight_route
 from agents.tuner import OnlineTuner, TrackState, TunerConfig
-from world.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
+from model.geometry import L_D_M, LEFT, NO_SIDE, RIGHT, phi_d_for_side, relative_error
+from model.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
 
 # A good fixed gain set, found offline (scripts/compare_tuning.py, docs/comparison.md).
 DEFAULT_FIXED_GAINS = (1.772, 0.176, 0.0, 2.824, 0.09, 0.0, 3.335, 0.153, 0.0)

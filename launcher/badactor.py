@@ -28,11 +28,11 @@ import sys
 import threading
 from typing import Any
 
+from model.kinematics import V_MAX_MPS, W_MAX_RPS
 from wire import keys
 from wire.messages import SCHEMA_VERSION, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
 from wire.zsession import add_bus_arguments, check_bus_arguments
-from world.kinematics import V_MAX_MPS, W_MAX_RPS
 
 GARBAGE = [
     b"\x00garbage\xff",

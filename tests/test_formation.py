@@ -6,7 +6,7 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from agents.formation import Seen, select_target, side_from_leader
-from agents.geometry import LEFT, RIGHT
+from model.geometry import LEFT, RIGHT
 from world.metrics import convergence_step, v_problems
 
 NORTH = math.pi / 2

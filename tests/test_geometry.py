@@ -5,7 +5,7 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from agents.geometry import (
+from model.geometry import (
     LEFT,
     RIGHT,
     desired_pose,

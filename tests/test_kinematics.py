@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from world.kinematics import Limits, saturate, step, wrap_angle, wrap_scalar
+from model.kinematics import Limits, saturate, step, wrap_angle, wrap_scalar
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 

@@ -20,402 +20,54 @@ body from a sensor (only `remove` does).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-FAULT_SEED_KEY = 3  # spawn_key prefix of the fault streams (world 0, robots 1, placement 2)
-LEADER = "leader"  # ids = "leader": the robot(s) claiming leadership when the fault fires
-MAX_LATENCY_TICKS = 200  # 20 s of sim time: more is no longer a delay but a loss
-BAD_ACTOR_MODES = ("malformed", "spoof", "inbox", "status")
-MAX_BAD_MESSAGES = 10_000
-PROCESS_KINDS = ("crash", "pause", "resume", "restart", "badactor")  # engine must act
-
-
-class FaultError(ValueError):
-    """A fault plan that cannot run; the message is one line for the command line."""
-
-
-# -- the plan --------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Crash:
-    """SIGKILL of robot processes; the body stays, silent and still, unless `remove`."""
-
-    step: int
-    ids: tuple[int, ...] | str
-    remove: bool = False
-
-
-@dataclass(frozen=True)
-class Pause:
-    """SIGSTOP at `step`, SIGCONT at `until` (None: stays stopped to the end)."""
-
-    step: int
-    ids: tuple[int, ...] | str
-    until: int | None = None
-
-
-@dataclass(frozen=True)
-class Restart:
-    """A crashed robot started again: a fresh process, a follower with fresh state."""
-
-    step: int
-    ids: tuple[int, ...]
-
-
-@dataclass(frozen=True)
-class Drop:
-    """Each broadcast sent in [step, until) from a robot in src to one in dst (None: all)
-    is lost with probability p."""
-
-    step: int
-    p: float
-    until: int | None = None
-    src: tuple[int, ...] | None = None
-    dst: tuple[int, ...] | None = None
-
-
-@dataclass(frozen=True)
-class Latency:
-    """Broadcasts sent in [step, until) from src to dst arrive `ticks` + U{0..jitter} ticks
-    later than usual (several latency faults add up)."""
-
-    step: int
-    ticks: int
-    jitter: int = 0
-    until: int | None = None
-    src: tuple[int, ...] | None = None
-    dst: tuple[int, ...] | None = None
-
-
-@dataclass(frozen=True)
-class Partition:
-    """From step to until (the heal; None: never), nothing is delivered between groups;
-    robots listed in no group form one more group together."""
-
-    step: int
-    groups: tuple[tuple[int, ...], ...]
-    until: int | None = None
-
-
-@dataclass(frozen=True)
-class Noise:
-    """Range and bearing noise (Gaussian sigmas) from step to until (then the run's own)."""
-
-    step: int
-    range_m: float = 0.0
-    bearing_rad: float = 0.0
-    until: int | None = None
-
-
-@dataclass(frozen=True)
-class Arrive:
-    """Robots added at `step`: absent before (no body, never served), then put down at a
-    seeded spot 1.5..`near_m` m from a running robot, >= 1 m from every body, heading
-    uniform: an operator setting new robots down beside a swarm that is already moving."""
-
-    step: int
-    ids: tuple[int, ...]
-    near_m: float = 4.0
-
-
-@dataclass(frozen=True)
-class BadActor:
-    """A process on the bus sends `count` hostile messages aimed at robot `target`."""
-
-    step: int
-    mode: str = "malformed"
-    target: int = 0
-    count: int = 20
-
-
-Fault = Crash | Pause | Restart | Drop | Latency | Partition | Noise | Arrive | BadActor
-KINDS: dict[str, type] = {"crash": Crash, "pause": Pause, "restart": Restart, "drop": Drop,
-                          "latency": Latency, "partition": Partition, "noise": Noise,
-                          "arrive": Arrive, "badactor": BadActor}
-ARRIVE_MIN_M = 1.5  # an arriving robot is set down at least this far from its anchor robot
-ARRIVE_GAP_M = 1.0  # and at least this far from every body (the start placement's gap)
-ARRIVE_TRIES = 200
-KIND_OF = {cls: kind for kind, cls in KINDS.items()}
-
-
-def kind_of(f: Fault) -> str:
-    return KIND_OF[type(f)]
-
-
-@dataclass(frozen=True)
-class FaultPlan:
-    faults: tuple[Fault, ...] = ()
-
-    def __bool__(self) -> bool:
-        return bool(self.faults)
-
-    def __add__(self, other: FaultPlan) -> FaultPlan:
-        return FaultPlan(self.faults + other.faults)
-
-    def to_json(self) -> str:
-        return json.dumps([{"kind": kind_of(f), **_jsonable(dataclasses.asdict(f))}
-                           for f in self.faults])
-
-    @staticmethod
-    def from_json(text: str) -> FaultPlan:
-        return FaultPlan(tuple(_build(d, f"fault {k}") for k, d in enumerate(json.loads(text))))
-
-    def describe(self) -> list[dict[str, Any]]:
-        return json.loads(self.to_json())  # type: ignore[no-any-return]
-
-    def to_toml(self) -> str:
-        """The plan as a scenario file (the format load_scenario reads)."""
-        lines = []
-        for f in self.describe():
-            lines.append("[[fault]]")
-            lines += [f"{k} = {json.dumps(v)}" for k, v in f.items() if v is not None]
-            lines.append("")
-        return "\n".join(lines)
-
-    def has(self, *kinds: str) -> bool:
-        return any(kind_of(f) in kinds for f in self.faults)
-
-    def late_ids(self) -> tuple[int, ...]:
-        """Robots absent at the start (they arrive later)."""
-        return tuple(sorted(i for f in self.faults if isinstance(f, Arrive) for i in f.ids))
-
-    def check(self, n: int, steps: int) -> FaultPlan:
-        """Raise FaultError (one line) unless every fault fits a run of n robots, steps."""
-        for f in self.faults:
-            _check_one(f, f"{kind_of(f)} at step {f.step}", n, steps)
-        _check_timeline(self.faults)
-        return self
-
-
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: [list(g) for g in v] if k == "groups" else (list(v) if isinstance(v, tuple)
-            else v) for k, v in d.items()}
-
-
-# -- parsing ---------------------------------------------------------------------------------
-def _int(v: Any, name: str, where: str) -> int:
-    if type(v) is not int:
-        raise FaultError(f"{where}: {name} must be an integer, got {v!r}")
-    return v
-
-
-def _ids(v: Any, name: str, where: str, leader_ok: bool = False) -> tuple[int, ...] | str:
-    if leader_ok and v == LEADER:
-        return LEADER
-    if type(v) is int:
-        v = [v]
-    if type(v) is not list or not v or any(type(x) is not int for x in v):
-        extra = ' or "leader"' if leader_ok else ""
-        raise FaultError(f"{where}: {name} must be a non-empty list of robot ids{extra}, "
-                         f"got {v!r}")
-    return tuple(v)
-
-
-def _opt_ids(v: Any, name: str, where: str) -> tuple[int, ...] | None:
-    return None if v is None else _ids(v, name, where)  # type: ignore[return-value]
-
-
-def _float(v: Any, name: str, where: str) -> float:
-    if type(v) not in (int, float) or not math.isfinite(v):
-        raise FaultError(f"{where}: {name} must be a finite number, got {v!r}")
-    return float(v)
-
-
-def _groups(v: Any, name: str, where: str) -> tuple[tuple[int, ...], ...]:
-    if type(v) is not list or not v:
-        raise FaultError(f"{where}: {name} must be a list of lists of robot ids, got {v!r}")
-    return tuple(_ids(g, name, where) for g in v)  # type: ignore[misc]
-
-
-def _bool(v: Any, name: str, where: str) -> bool:
-    if type(v) is not bool:
-        raise FaultError(f"{where}: {name} must be true or false, got {v!r}")
-    return v
-
-
-def _mode(v: Any, name: str, where: str) -> str:
-    if v not in BAD_ACTOR_MODES:
-        raise FaultError(f"{where}: {name} must be one of {', '.join(BAD_ACTOR_MODES)}, "
-                         f"got {v!r}")
-    return str(v)
-
-
-CONVERTERS = {
-    "step": _int, "until": lambda v, n, w: None if v is None else _int(v, n, w),
-    "ids": lambda v, n, w: _ids(v, n, w, leader_ok=True), "remove": _bool,
-    "p": _float, "src": _opt_ids, "dst": _opt_ids, "ticks": _int, "jitter": _int,
-    "groups": _groups, "range_m": _float, "bearing_rad": _float, "mode": _mode,
-    "target": _int, "count": _int, "near_m": _float,
-}
-
-
-def _build(table: Any, where: str) -> Fault:
-    if not isinstance(table, dict):
-        raise FaultError(f"{where}: a fault is a table with a kind, got {table!r}")
-    kind = table.get("kind")
-    if kind not in KINDS:
-        raise FaultError(f"{where}: unknown fault kind {kind!r}; kinds: {', '.join(KINDS)}")
-    cls = KINDS[kind]
-    where = f"{where} ({kind})"
-    names = {f.name for f in dataclasses.fields(cls)}
-    extra = sorted(set(table) - names - {"kind"})
-    if extra:
-        raise FaultError(f"{where}: unknown key {extra[0]!r}; keys: {', '.join(sorted(names))}")
-    args = {}
-    for f in dataclasses.fields(cls):
-        if f.name in table:
-            args[f.name] = CONVERTERS[f.name](table[f.name], f.name, where)
-        elif f.default is dataclasses.MISSING:
-            raise FaultError(f"{where}: missing key {f.name!r}")
-    if cls in (Restart, Arrive) and args["ids"] == LEADER:
-        raise FaultError(f"{where}: {kind} needs robot ids, not \"leader\"")
-    return cls(**args)  # type: ignore[no-any-return]
-
-
-def load_scenario(path: Path) -> FaultPlan:
-    """Faults of a TOML scenario file: `[[fault]]` tables (docs/faults.md)."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise FaultError(f"scenario {path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FaultError(f"scenario {path}: not TOML: {exc}") from None
-    extra = sorted(set(data) - {"fault", "description"})
-    if extra:
-        raise FaultError(f"scenario {path}: unknown top-level key {extra[0]!r} (use [[fault]])")
-    faults = data.get("fault", [])
-    if not isinstance(faults, list):
-        raise FaultError(f"scenario {path}: fault must be an array of tables ([[fault]])")
-    return FaultPlan(tuple(_build(t, f"{path.name}: fault {k}") for k, t in enumerate(faults)))
-
-
-def parse_kill(text: str) -> Crash:
-    """--kill ID@STEP (ID may be 'leader')."""
-    rid, sep, step = text.partition("@")
-    try:
-        if not sep:
-            raise ValueError
-        ids: tuple[int, ...] | str = LEADER if rid == LEADER else (int(rid),)
-        return Crash(step=int(step), ids=ids)
-    except ValueError:
-        raise FaultError(f"--kill must look like ID@STEP, e.g. 3@300, got {text!r}") from None
-
-
-def plan_from_options(kill_leader_at: int | None = None, kills: list[str] | None = None,
-                      drop: float | None = None, latency: int | None = None,
-                      jitter: int = 0, scenario: Path | None = None) -> FaultPlan:
-    faults: list[Fault] = []
-    if kill_leader_at is not None:
-        faults.append(Crash(step=kill_leader_at, ids=LEADER))
-    faults += [parse_kill(t) for t in kills or []]
-    if drop is not None:
-        faults.append(Drop(step=0, p=drop))
-    if latency is not None:
-        faults.append(Latency(step=0, ticks=latency, jitter=jitter))
-    elif jitter:
-        raise FaultError("--jitter needs --latency")
-    plan = FaultPlan(tuple(faults))
-    return plan + load_scenario(scenario) if scenario is not None else plan
-
-
-# -- checks ----------------------------------------------------------------------------------
-def _check_one(f: Fault, where: str, n: int, steps: int) -> None:
-    def ids_ok(ids: Any, name: str) -> None:
-        if ids is None or ids == LEADER:
-            return
-        bad = [i for i in ids if not 0 <= i < n]
-        if bad:
-            raise FaultError(f"{where}: robot id {bad[0]} in {name} is not in [0, {n - 1}]")
-        if len(set(ids)) != len(ids):
-            raise FaultError(f"{where}: {name} lists a robot twice")
-
-    if not 0 <= f.step < steps:
-        raise FaultError(f"{where}: step {f.step} is not in [0, {steps - 1}]")
-    until = getattr(f, "until", None)
-    if until is not None and not f.step < until <= steps:
-        raise FaultError(f"{where}: until {until} is not in [{f.step + 1}, {steps}]")
-    for name in ("ids", "src", "dst"):
-        ids_ok(getattr(f, name, None), name)
-    if isinstance(f, Drop) and not 0.0 <= f.p <= 1.0:
-        raise FaultError(f"{where}: p {f.p} is not in [0, 1]")
-    if isinstance(f, Latency) and not (f.ticks >= 0 and f.jitter >= 0
-                                       and f.ticks + f.jitter <= MAX_LATENCY_TICKS):
-        raise FaultError(f"{where}: ticks and jitter must be >= 0 with ticks + jitter <= "
-                         f"{MAX_LATENCY_TICKS}")
-    if isinstance(f, Partition):
-        flat = [i for g in f.groups for i in g]
-        ids_ok(flat, "groups")
-    if isinstance(f, Noise) and (f.range_m < 0 or f.bearing_rad < 0):
-        raise FaultError(f"{where}: noise sigmas must be >= 0")
-    if isinstance(f, Arrive):
-        if f.step < 1:
-            raise FaultError(f"{where}: a robot present at step 0 does not arrive (step >= 1)")
-        if 0 in f.ids:
-            raise FaultError(f"{where}: robot 0 starts as the leader and cannot arrive late")
-        if not ARRIVE_MIN_M <= f.near_m <= 10.0:
-            raise FaultError(f"{where}: near_m {f.near_m} is not in [{ARRIVE_MIN_M}, 10]")
-    if isinstance(f, BadActor):
-        ids_ok((f.target,), "target")
-        if not 1 <= f.count <= MAX_BAD_MESSAGES:
-            raise FaultError(f"{where}: count {f.count} is not in [1, {MAX_BAD_MESSAGES}]")
-
-
-def _check_timeline(faults: tuple[Fault, ...]) -> None:
-    """A restart needs an earlier crash of that robot (one the plan names, or a crash of
-    "leader" that may resolve to it); a robot is not crashed twice; a body that was
-    removed is not restarted; a robot arrives once, and no fault names it before."""
-    crashed: dict[int, Crash] = {}
-    leader_crash_before: int | None = None
-    arrives: dict[int, int] = {}
-    for f in faults:
-        for rid in f.ids if isinstance(f, Arrive) else ():
-            if rid in arrives:
-                raise FaultError(f"arrive at step {f.step}: robot {rid} already arrives at "
-                                 f"step {arrives[rid]}")
-            arrives[rid] = f.step
-    for f in sorted(faults, key=lambda f: f.step):  # stable: plan order within a step
-        where = f"{kind_of(f)} at step {f.step}"
-        early = [j for j in _named(f) if not isinstance(f, Arrive)
-                 and f.step <= arrives.get(j, -1)]
-        if early:
-            raise FaultError(f"{where}: robot {early[0]} arrives only at step "
-                             f"{arrives[early[0]]}; name it after that")
-        if isinstance(f, Crash):
-            if f.ids == LEADER:
-                if leader_crash_before is None:
-                    leader_crash_before = f.step
-                continue
-            for i in f.ids:
-                assert isinstance(i, int)
-                if i in crashed:
-                    raise FaultError(f"{where}: robot {i} is already crashed at step "
-                                     f"{crashed[i].step}")
-                crashed[i] = f
-        elif isinstance(f, Restart):
-            for i in f.ids:
-                c = crashed.pop(i, None)
-                if c is None and (leader_crash_before is None or leader_crash_before >= f.step):
-                    raise FaultError(f"{where}: robot {i} is not crashed before step {f.step}")
-                if c is not None and c.step >= f.step:
-                    raise FaultError(f"{where}: robot {i} restarts at the step it crashes")
-                if c is not None and c.remove:
-                    raise FaultError(f"{where}: robot {i}'s body was removed at step {c.step}")
-
-
-def _named(f: Fault) -> list[int]:
-    """The robot ids a fault names (ids, src, dst, groups, target)."""
-    out: list[int] = []
-    for name in ("ids", "src", "dst"):
-        v = getattr(f, name, None)
-        out += list(v) if isinstance(v, tuple) else []
-    out += [i for g in getattr(f, "groups", ()) for i in g]
-    return out + ([f.target] if isinstance(f, BadActor) else [])
+from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for the engines)
+    ARRIVE_GAP_M,
+    ARRIVE_MIN_M,
+    ARRIVE_TRIES,
+    BAD_ACTOR_MODES,
+    CONVERTERS,
+    FAULT_SEED_KEY,
+    KIND_OF,
+    KINDS,
+    LEADER,
+    MAX_BAD_MESSAGES,
+    MAX_LATENCY_TICKS,
+    PROCESS_KINDS,
+    Arrive,
+    BadActor,
+    Crash,
+    Drop,
+    Fault,
+    FaultError,
+    FaultPlan,
+    Latency,
+    Noise,
+    Partition,
+    Pause,
+    Restart,
+    _bool,
+    _build,
+    _check_one,
+    _check_timeline,
+    _float,
+    _groups,
+    _ids,
+    _int,
+    _jsonable,
+    _mode,
+    _named,
+    _opt_ids,
+    kind_of,
+    load_scenario,
+    parse_kill,
+    plan_from_options,
+)
 
 
 # -- deliveries ------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from agents.geometry import LEFT, RIGHT, desired_pose, follower_frame_error, phi_d_for_side
+from model.geometry import LEFT, RIGHT, desired_pose, follower_frame_error, phi_d_for_side
 
 CONVERGED_ERROR_M = 0.1  # swarm-mean error below which the swarm counts as converged
 TAIL_STEPS = 100  # mean_error_m averages the last this many steps

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from world.kinematics import wrap_angle
+from model.kinematics import wrap_angle
 
 SENSOR_RANGE_M = 10.0  # paper, section V.A
 

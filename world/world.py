@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from model import kinematics
+from model.kinematics import DT_S, Limits
 from wire.messages import encode, encode_inbox
-from world import kinematics, placement, sensing
-from world.kinematics import DT_S, Limits
+from world import placement, sensing
 from world.sensing import SensorConfig
 
 WORLD_SEED_KEY = 0  # spawn_key of the world's own stream (sensor noise)

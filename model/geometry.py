@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from world.kinematics import wrap_scalar
+from model.kinematics import wrap_scalar
 
 L_D_M = 1.0  # desired distance to the robot followed, paper section V.A
 PHI_D_RAD = math.pi / 4.0  # desired bearing magnitude, paper section V.A
