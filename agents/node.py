@@ -6,7 +6,7 @@ after `--idle-timeout` seconds without an inbox or a world status (a robot the w
 serve, one not yet arrived for instance, still hears its progress). A malformed inbox is
 counted and dropped.
 
-    python -m agents.node --id 3 --run RUN --connect tcp/127.0.0.1:7447 --n 11 --seed 1
+    python -m agents.node --spec DIR/spec.json --id 3 --run RUN --connect tcp/127.0.0.1:7447
 """
 
 from __future__ import annotations
@@ -20,52 +20,46 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.robot import BEHAVIOURS, TUNINGS, Robot, make_config
-from agents.route import ROUTE_NAMES
+from agents.config import robot_config
+from agents.robot import Robot
+from model.spec import RunSpec
 from wire import keys
 from wire.messages import WireError, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
-from wire.zsession import add_bus_arguments, check_bus_arguments
+from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 
 
 @dataclass(frozen=True)
 class NodeConfig:
     robot_id: int
+    spec: RunSpec
     run: str
     connect: str | None
     zenoh_config: Path | None
-    seed: int
-    leader_id: int
-    route: str
-    behaviour: str
-    tuning: str
-    error_filter: float
+    fresh: bool  # a restarted robot: a follower with fresh state, whatever its id
     idle_timeout_s: float
     parent_pid: int | None
-    noop: bool = False
+
+    @property
+    def leader(self) -> bool:
+        return self.robot_id == 0 and not self.fresh
 
 
 def parse(argv: list[str] | None) -> NodeConfig:
     p = argparse.ArgumentParser(prog="agents.node")
     p.add_argument("--id", type=int, required=True)
     add_bus_arguments(p)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--leader-id", type=int, default=0)
-    p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
-    p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
-    p.add_argument("--tuning", choices=TUNINGS, default="bso")
-    p.add_argument("--error-filter", type=float, default=1.0)
+    add_spec_argument(p)
+    p.add_argument("--restarted", action="store_true",
+                   help="a fresh follower (fault restart), even robot 0")
     p.add_argument("--idle-timeout", type=float, default=60.0)
-    p.add_argument("--noop", action="store_true",
-                   help="benchmark ceiling: answer every inbox with one canned outbox")
     a = p.parse_args(argv)
-    if not 0 < a.error_filter <= 1:
-        p.error(f"--error-filter must be in (0, 1], got {a.error_filter}")
     check_bus_arguments(p, a)
-    return NodeConfig(a.id, keys.check_run_id(a.run), a.connect, a.zenoh_config, a.seed,
-                      a.leader_id, a.route, a.behaviour, a.tuning, a.error_filter,
-                      a.idle_timeout,
-                      a.parent_pid, a.noop)
+    spec = load_spec(p, a.spec)
+    if not 0 <= a.id < spec.n:
+        p.error(f"--id {a.id} is not a robot of this run (0..{spec.n - 1})")
+    return NodeConfig(a.id, spec, keys.check_run_id(a.run), a.connect, a.zenoh_config,
+                      a.restarted, a.idle_timeout, a.parent_pid)
 
 
 def run(cfg: NodeConfig) -> int:
@@ -75,9 +69,8 @@ def run(cfg: NodeConfig) -> int:
 
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
-    robot = Robot(cfg.robot_id, make_config(cfg.route, cfg.behaviour, cfg.tuning,
-                                            cfg.error_filter), cfg.seed,
-                  leader=cfg.robot_id == cfg.leader_id)
+    robot = Robot(cfg.robot_id, robot_config(cfg.spec), cfg.spec.seed, leader=cfg.leader)
+    noop = cfg.spec.processes.noop
     inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
     heard = [time.monotonic()]  # when the world's status was last heard
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
@@ -127,7 +120,7 @@ def run(cfg: NodeConfig) -> int:
                 stale += 1
                 continue
             last_tick = inbox["tick"]
-            if cfg.noop:  # same message size, no robot work
+            if noop:  # same message size, no robot work
                 canned = canned or outbox_message(robot.step(inbox))
                 canned["tick"], canned["seq"] = inbox["tick"], canned["seq"] + 1
                 pub.put(encode(canned))

@@ -14,17 +14,26 @@ line `launcher: error: ...` and exits 2.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
-from agents.route import ROUTE_NAMES
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
 from launcher.progress import Progress
-from world.faults import FaultError, FaultPlan, plan_from_options
-from world.recording import INBOXES_DEFAULT
-
-MAX_ROBOTS = 1000
+from model.faultplan import FaultError, FaultPlan, plan_from_options
+from model.routes import ROUTE_NAMES
+from model.spec import (
+    BEHAVIOURS,
+    INBOXES_DEFAULT,
+    MAX_ROBOTS,
+    TUNINGS,
+    ClockSpec,
+    ControlSpec,
+    ProcessSpec,
+    RecordSpec,
+    RunSpec,
+    SpecError,
+)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -48,30 +57,129 @@ def _positive_int(name: str, lo: int = 1, hi: int | None = None):  # type: ignor
     return parse
 
 
-def _inbox_ids(text: str) -> tuple[int, ...] | None:
-    return None if text == "all" else tuple(_ids(text))
+def _inbox_ids(text: str) -> tuple[int, ...] | str:
+    return "all" if text == "all" else tuple(_ids(text))
+
+
+RUN_DEFAULTS = {"simulate": (11, 1000), "spawn": (21, 600), "world": (21, 600),
+                "record": (21, 600)}
 
 
 def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: int) -> None:
-    p.add_argument("--n", type=_positive_int("--n", 1, MAX_ROBOTS), default=default_n,
+    """The options that make a run spec; each defaults to None so that `--spec FILE` can
+    tell which were given (the defaults are applied in spec_from_args)."""
+    p.add_argument("--spec", type=Path, default=None, metavar="FILE",
+                   help="run a saved spec.json (every run writes one); replaces the run "
+                   "options below")
+    p.add_argument("--n", type=_positive_int("--n", 1, MAX_ROBOTS), default=None,
                    help=f"number of robots, leader included (default {default_n})")
-    p.add_argument("--steps", type=_positive_int("--steps", 1), default=default_steps,
+    p.add_argument("--steps", type=_positive_int("--steps", 1), default=None,
                    help=f"control steps of 0.1 s (default {default_steps})")
-    p.add_argument("--seed", type=_positive_int("--seed", 0), default=1,
+    p.add_argument("--seed", type=_positive_int("--seed", 0), default=None,
                    help="seed of every random choice in the run (default 1)")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default runs/<command>-n<N>-s<seed>)")
-    p.add_argument("--route", choices=ROUTE_NAMES, default="straight",
+    p.add_argument("--route", choices=ROUTE_NAMES, default=None,
                    help="leader route (default straight: 20 m along +y)")
-    p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
-    p.add_argument("--tuning", choices=TUNINGS, default="bso",
-                   help="bso: online BSO-OS gains (the paper); fixed: a fixed set; pso, random: "
-                   "baseline online tuners")
-    p.add_argument("--error-filter", type=_unit_float("--error-filter"), default=1.0,
+    p.add_argument("--behaviour", choices=BEHAVIOURS, default=None,
+                   help="formation (default: the paper's V) or flocking")
+    p.add_argument("--tuning", choices=TUNINGS, default=None,
+                   help="bso: online BSO-OS gains (the paper, default); fixed: a fixed set; "
+                   "pso, random: baseline online tuners")
+    p.add_argument("--fixed-gains", type=_gains, default=None, metavar="G1,...,G9",
+                   help="with --tuning fixed: the 9 gains kp,ki,kd of x, y, theta (default: "
+                   "the best set found offline, docs/comparison.md)")
+    p.add_argument("--error-filter", type=_unit_float("--error-filter"), default=None,
                    metavar="A", help="weight of a new slot-error measurement against its "
                    "prediction (default 1: no filter, as in the paper; 0.3 for noisy sensors, "
                    "docs/method.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _gains(text: str) -> tuple[float, ...]:
+    try:
+        g = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--fixed-gains must be 9 numbers, got {text!r}") \
+            from None
+    if len(g) != 9 or not all(math.isfinite(x) and x >= 0 for x in g):
+        raise argparse.ArgumentTypeError(f"--fixed-gains must be 9 finite numbers >= 0, got "
+                                         f"{text!r}")
+    return g
+
+
+# options that describe the run (dest, flag): refused beside --spec
+SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route", "--route"),
+                ("behaviour", "--behaviour"), ("tuning", "--tuning"),
+                ("fixed_gains", "--fixed-gains"), ("error_filter", "--error-filter"),
+                ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
+                ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
+                ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
+                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"))
+
+
+def _fail(message: str) -> None:
+    sys.stderr.write(f"launcher: error: {message}\n")
+    raise SystemExit(2)
+
+
+def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
+    """The run's checked spec, built once: from --spec FILE, or from the options (with
+    their defaults); a bad one is one line on stderr and exit 2."""
+    if args.spec is not None:
+        given = [flag for dest, flag in SPEC_OPTIONS if getattr(args, dest, None) not in
+                 (None, False, [], 0)]
+        if given:
+            _fail(f"--spec FILE holds the whole run: drop {given[0]} (or edit the file)")
+        try:
+            return RunSpec.load(args.spec)
+        except SpecError as exc:
+            _fail(str(exc))
+    n_default, steps_default = RUN_DEFAULTS[command]
+    n = args.n if args.n is not None else n_default
+    steps = args.steps if args.steps is not None else steps_default
+    if args.fixed_gains is not None and args.tuning != "fixed":
+        _fail("--fixed-gains needs --tuning fixed")
+    try:
+        control = ControlSpec(args.behaviour or "formation", args.tuning or "bso",
+                              args.fixed_gains, 1.0 if args.error_filter is None
+                              else args.error_filter)
+        record = RecordSpec(not getattr(args, "no_record", False),
+                            getattr(args, "record_inboxes", None) or INBOXES_DEFAULT
+                            if getattr(args, "record_inboxes", 0) != "all" else None)
+        plan = plan_from_options(args.kill_leader_at, args.kill, args.drop, args.latency,
+                                 args.jitter or 0, args.scenario) \
+            if hasattr(args, "kill") else FaultPlan()
+        return RunSpec(n=n, steps=steps, seed=1 if args.seed is None else args.seed,
+                       route=args.route or "straight", control=control, faults=plan,
+                       clock=ClockSpec(getattr(args, "rate", None)), record=record,
+                       processes=ProcessSpec(not getattr(args, "no_zygote", False),
+                                             getattr(args, "noop", False))).check()
+    except (FaultError, SpecError) as exc:
+        _fail(str(exc))
+    raise AssertionError("unreachable")
+
+
+def out_dir(args: argparse.Namespace, command: str, spec: RunSpec) -> Path:
+    """The run's output folder, made now: one line and exit 2 if it cannot be used (an
+    existing file, a path under a file, a place we may not write), nothing left behind."""
+    out: Path = args.out or Path("runs") / f"{command}-n{spec.n}-s{spec.seed}"
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out} is a file, not a folder")
+    made = [p for p in (out, *out.parents) if not p.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        for p in made:  # only what this call made, innermost first
+            try:
+                p.rmdir()
+            except OSError:
+                pass
+        _fail(f"--out {out}: cannot write there ({exc.strerror or exc})")
+    return out
 
 
 def _add_record_options(p: argparse.ArgumentParser, skip: bool = True) -> None:
@@ -79,7 +187,7 @@ def _add_record_options(p: argparse.ArgumentParser, skip: bool = True) -> None:
         p.add_argument("--no-record", action="store_true",
                        help="skip the Rerun recording DIR/run.rrd (written by default; "
                        "docs/recording.md)")
-    p.add_argument("--record-inboxes", type=_inbox_ids, default=INBOXES_DEFAULT,
+    p.add_argument("--record-inboxes", type=_inbox_ids, default=None,
                    metavar="IDS|all", help="robots whose inbox lines the recording draws "
                    f"(default {','.join(map(str, INBOXES_DEFAULT))}: the leader and robot 1; "
                    "all: every robot, a much larger file)")
@@ -106,20 +214,12 @@ def _add_fault_options(p: argparse.ArgumentParser) -> None:
                    help="lose each broadcast delivery with probability P, the whole run")
     g.add_argument("--latency", type=_positive_int("--latency", 0), default=None, metavar="D",
                    help="deliver every broadcast D ticks late, the whole run")
-    g.add_argument("--jitter", type=_positive_int("--jitter", 0), default=0, metavar="J",
+    g.add_argument("--jitter", type=_positive_int("--jitter", 0), default=None, metavar="J",
                    help="with --latency: plus a seeded uniform 0..J ticks per delivery")
     g.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                    help="a TOML file of [[fault]] tables (scenarios/*.toml)")
 
 
-def fault_plan(args: argparse.Namespace) -> FaultPlan:
-    """The run's checked fault plan; a bad one is one line on stderr and exit 2."""
-    try:
-        return plan_from_options(args.kill_leader_at, args.kill, args.drop, args.latency,
-                                 args.jitter, args.scenario).check(args.n, args.steps)
-    except FaultError as exc:
-        sys.stderr.write(f"launcher: error: {exc}\n")
-        raise SystemExit(2) from None
 # -- end faults ------------------------------------------------------------------------------
 
 
@@ -145,33 +245,19 @@ def cmd_faults(args: argparse.Namespace) -> int:
     return 0
 
 
-def robot_config(args: argparse.Namespace) -> RobotConfig:
-    return make_config(args.route, args.behaviour, args.tuning, args.error_filter)
-
-
-def _out_dir(args: argparse.Namespace, command: str) -> Path:
-    return args.out or Path("runs") / f"{command}-n{args.n}-s{args.seed}"
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
-    cfg = RunConfig(n_robots=args.n, steps=args.steps, seed=args.seed, route=args.route,
-                    robot=robot_config(args))
-    plan = fault_plan(args)
-    out = _out_dir(args, "simulate")
-    bar = Progress(args.steps, "simulate", enabled=False if args.quiet else None)
-    summary = run_inprocess(cfg, out, lambda k, e: bar.update(k, f"err {e:.3f} m"),
-                            record=not args.no_record, command_line=_command_line(),
-                            record_inboxes=args.record_inboxes, plan=plan)
+    from launcher.report import summary_lines
+
+    spec = spec_from_args(args, "simulate")
+    out = out_dir(args, "simulate", spec)
+    bar = Progress(spec.steps, "simulate", enabled=False if args.quiet else None)
+    summary = run_inprocess(spec, out, lambda k, e: bar.update(
+        k, f"err {'n/a' if e != e else f'{e:.3f}'} m"), command_line=_command_line())
     bar.close()
-    conv = summary["convergence_step"]
-    err = summary["mean_error_m"]
-    sep = summary["min_separation_m"]
-    print(f"mean error {err if err is None else round(err, 4)} m, convergence step {conv}, "
-          f"min separation {'-' if sep is None else f'{sep:.3f}'} m, "
-          f"valid V {summary['valid_v']}, "
-          f"{summary['timing']['steps_per_s']:.0f} steps/s")
-    print(f"outputs in {out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
-          f"{'' if args.no_record else ', run.rrd'})")
+    for line in summary_lines(summary):
+        print(line)
+    print(f"outputs in {out}/ (spec.json, summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{', run.rrd' if spec.record.enabled else ''})")
     return 0
 
 
@@ -205,15 +291,9 @@ def _positive_float(name: str):  # type: ignore[no-untyped-def]
 def cmd_spawn(args: argparse.Namespace) -> int:
     from launcher.spawn import SpawnConfig, spawn
 
-    plan = fault_plan(args)
-    out = _out_dir(args, "spawn")
-    return spawn(SpawnConfig(n=args.n, steps=args.steps, seed=args.seed, out=out,
-                             route=args.route, behaviour=args.behaviour, tuning=args.tuning,
-                             error_filter=args.error_filter, rate_hz=args.rate,
-                             quiet=args.quiet, noop=args.noop,
-                             zygote=not args.no_zygote, record=not args.no_record,
-                             record_inboxes=args.record_inboxes,
-                             command_line=_command_line(), faults=plan))
+    spec = spec_from_args(args, "spawn")
+    out = out_dir(args, "spawn", spec)
+    return spawn(SpawnConfig(spec, out, quiet=args.quiet, command_line=_command_line()))
 
 
 def _ids(text: str) -> list[int]:
@@ -237,54 +317,54 @@ def _bus_args(args: argparse.Namespace) -> list[str]:
     return ["--connect", args.connect]
 
 
+def _saved_spec(args: argparse.Namespace, command: str) -> tuple[RunSpec, Path, Path]:
+    """For the processes of a run spread over machines: the spec (from --spec FILE or the
+    options), the output folder and the spec file the processes read."""
+    spec = spec_from_args(args, command)
+    out = out_dir(args, command, spec)
+    path = out / "spec.json"
+    spec.save(path)
+    return spec, out, path
+
+
 def cmd_world(args: argparse.Namespace) -> int:
+    """The world process alone (docs/protocol.md); process faults act in the world only."""
     from world import node
 
-    plan = fault_plan(args)
-    out = _out_dir(args, "world")
-    argv = ["--run", args.run, *_bus_args(args), "--n", str(args.n), "--steps",
-            str(args.steps), "--seed", str(args.seed), "--route", args.route, "--behaviour",
-            args.behaviour, "--tuning", args.tuning, "--error-filter", str(args.error_filter),
-            "--out", str(out), "--ready-timeout", str(args.ready_timeout)]
-    if args.rate is not None:
-        argv += ["--rate", str(args.rate)]
+    spec, out, path = _saved_spec(args, "world")
+    argv = ["--spec", str(path), "--run", args.run, *_bus_args(args), "--out", str(out),
+            "--ready-timeout", str(args.ready_timeout)]
     if args.wait_recorder:
         argv += ["--wait-recorder"]
-    if plan:  # no launcher here: process faults act in the world only (docs/faults.md)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "faults.json").write_text(plan.to_json() + "\n")
-        argv += ["--faults", str(out / "faults.json")]
     return node.main(argv)
 
 
 def cmd_record(args: argparse.Namespace) -> int:
     """The recorder alone, on a router, for a run spread over machines (docs/recording.md)."""
-    import json
-
     from world import recorder
 
-    out = _out_dir(args, "world")
-    conf = {"mode": "distributed", "n_robots": args.n, "steps": args.steps, "seed": args.seed,
-            "route": args.route, "behaviour": args.behaviour, "tuning": args.tuning,
-            "error_filter": args.error_filter, "run_id": args.run, "command_line": _command_line()}
-    inboxes = "all" if args.record_inboxes is None else ",".join(map(str, args.record_inboxes))
-    return recorder.main(["--run", args.run, *_bus_args(args), "--n", str(args.n), "--seed",
-                          str(args.seed), "--route", args.route, "--behaviour", args.behaviour,
-                          "--tuning", args.tuning, "--out", str(out / "run.rrd"),
-                          "--config-json", json.dumps(conf), "--inboxes", inboxes])
+    spec, out, path = _saved_spec(args, "record")
+    return recorder.main(["--spec", str(path), "--run", args.run, *_bus_args(args), "--out",
+                          str(out / "run.rrd"), "--command-line", _command_line()])
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
-    """Start the given robot ids as child processes here and wait for them."""
+    """Start the given robot ids as child processes here and wait for them. They read the
+    run's spec file (the one `launcher world` saved, copied here, or `--spec FILE`)."""
     import os
     import subprocess
 
+    try:
+        spec = RunSpec.load(args.spec)
+    except SpecError as exc:
+        _fail(str(exc))
+    bad_ids = [i for i in args.ids if i >= spec.n]
+    if bad_ids:
+        _fail(f"--ids: robot {bad_ids[0]} is not in this run (0..{spec.n - 1})")
     procs = []
     for i in args.ids:
-        argv = [sys.executable, "-m", "agents.node", "--id", str(i), "--run", args.run,
-                *_bus_args(args), "--seed", str(args.seed), "--route", args.route,
-                "--behaviour", args.behaviour, "--tuning", args.tuning,
-                "--error-filter", str(args.error_filter), "--parent-pid", str(os.getpid())]
+        argv = [sys.executable, "-m", "agents.node", "--id", str(i), "--spec", str(args.spec),
+                "--run", args.run, *_bus_args(args), "--parent-pid", str(os.getpid())]
         procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
     try:
         codes = [p.wait() for p in procs]
@@ -407,10 +487,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         args.jobs = args.jobs or 1
         args.out = args.out or Path("runs") / "experiment-faults"
         return cmd_faults(args)
-    if args.name == "baselines" and args.engine == "distributed":
-        sys.stderr.write("launcher: error: baselines runs in-process only (fixed gain sets "
-                         "are not passed to robot processes)\n")
-        return 2
     jobs = args.jobs or ((os.cpu_count() or 1) if args.engine == "inprocess" else 1)
     runs = args.runs or DEFAULT_RUNS[args.name]
     sizes = args.sizes or DEFAULT_SIZES[args.name]
@@ -467,12 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
     rc.set_defaults(func=cmd_record)
     ro = sub.add_parser("robots", help="a group of robot processes, connected to a router")
     ro.add_argument("--ids", type=_ids, required=True, help="robot ids, e.g. 0-10,12")
-    ro.add_argument("--seed", type=_positive_int("--seed", 0), default=1)
-    ro.add_argument("--route", choices=ROUTE_NAMES, default="straight")
-    ro.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
-    ro.add_argument("--tuning", choices=TUNINGS, default="bso")
-    ro.add_argument("--error-filter", type=_unit_float("--error-filter"), default=1.0,
-                    metavar="A", help="as for simulate")
+    ro.add_argument("--spec", type=Path, required=True, metavar="FILE",
+                    help="the run's spec.json (written by `launcher world` in its --out)")
     _add_bus_options(ro)
     ro.set_defaults(func=cmd_robots)
     from launcher.faultexp import SCENARIOS

@@ -5,7 +5,7 @@
 
 (`faults` is the fault suite of `launcher faults`, N = 11, seeds 1..R: docs/faults.md.)
 
-An experiment is a list of `RunSpec`s (one run each: size, seed, route, controller), run in
+An experiment is a list of `ExperimentRun`s (one run each: size, seed, route, controller), run in
 a process pool (in-process engine) or one `launcher spawn` subprocess at a time per job
 (distributed engine), then summarised into DIR: `runs.csv` (one row per run), `table.csv`
 and `results.md` (the aggregated table), `series.csv` (each run's swarm-mean error every
@@ -32,9 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.robot import NAIVE_FIXED_GAINS, make_config
+from agents.robot import NAIVE_FIXED_GAINS
 from launcher.progress import Progress
-from world.faults import Arrive, Crash, FaultPlan, Noise
+from model.faultplan import Arrive, Crash, FaultPlan, Noise
+from model.spec import RunSpec, spec_for
 
 EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults")
 ENGINES = ("inprocess", "distributed")
@@ -130,7 +131,7 @@ def scenario_toml(name: str, n: int) -> str:
 
 
 @dataclass(frozen=True)
-class RunSpec:
+class ExperimentRun:
     experiment: str
     scenario: str
     n: int
@@ -165,15 +166,15 @@ class ExperimentConfig:
     command: str = ""  # the command line, for results.md
 
 
-def plan(cfg: ExperimentConfig) -> list[RunSpec]:
+def plan(cfg: ExperimentConfig) -> list[ExperimentRun]:
     """Every run of the experiment; the first seed of the figure cases keeps its outputs."""
     seeds = range(1, cfg.runs + 1)
 
     def steps(n: int, route: str) -> int:
         return cfg.steps or steps_for(n, route)
 
-    def spec(scenario: str, n: int, seed: int, route: str, ctrl: str, keep: bool) -> RunSpec:
-        return RunSpec(cfg.name, scenario, n, steps(n, route), seed, route, ctrl, cfg.engine,
+    def spec(scenario: str, n: int, seed: int, route: str, ctrl: str, keep: bool) -> ExperimentRun:
+        return ExperimentRun(cfg.name, scenario, n, steps(n, route), seed, route, ctrl, cfg.engine,
                        keep)
 
     if cfg.name in ("formation", "uturn"):
@@ -213,7 +214,7 @@ def _transients(strict: list[float]) -> dict[str, float | int | None]:
             "mean_after_formed_m": float(np.mean(tail))}
 
 
-def _row(spec: RunSpec, run_dir: Path, times: tuple[float, float],
+def _row(spec: ExperimentRun, run_dir: Path, times: tuple[float, float],
          kept: bool) -> dict[str, Any]:
     """The run's results from its summary.json and swarm.csv (docs/outputs.md)."""
     s = json.loads((run_dir / "summary.json").read_text())
@@ -244,42 +245,40 @@ def _cpu_s() -> float:
     return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
-def run_inprocess_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
-    """One in-process run writing its outputs to run_dir; returns (wall s, CPU s)."""
-    from launcher.engine import RunConfig, run_inprocess
+def run_spec(run: ExperimentRun) -> RunSpec:
+    """The model run spec of one experiment run: the same in both engines."""
+    tuning, gains = CONTROLLERS[run.controller]
+    plan = scenario_plan(run.faults, run.n) if run.faults else None
+    return spec_for(run.n, run.steps, run.seed, run.route, tuning=tuning, fixed_gains=gains,
+                    faults=plan)
 
-    tuning, gains = CONTROLLERS[spec.controller]
-    rc = make_config(spec.route, "formation", tuning)
-    if gains is not None:
-        rc = replace(rc, fixed_gains=gains)
-    plan = scenario_plan(spec.faults, spec.n) if spec.faults else None
+
+def run_inprocess_spec(run: ExperimentRun, run_dir: Path) -> tuple[float, float]:
+    """One in-process run writing its outputs to run_dir; returns (wall s, CPU s)."""
+    from launcher.engine import run_inprocess
+
+    spec = run_spec(run)
     t0, c0 = time.perf_counter(), _cpu_s()
-    run_inprocess(RunConfig(spec.n, spec.steps, spec.seed, spec.route, robot=rc), run_dir,
-                  plan=plan)
+    run_inprocess(spec, run_dir)
     return time.perf_counter() - t0, _cpu_s() - c0
 
 
-def run_distributed_spec(spec: RunSpec, run_dir: Path) -> tuple[float, float]:
-    """One `launcher spawn` subprocess writing to run_dir; returns (wall s, CPU s)."""
-    tuning, gains = CONTROLLERS[spec.controller]
-    if gains is not None:
-        raise ValueError("fixed gain sets are not passed to robot processes")
-    argv = [sys.executable, "-m", "launcher.cli", "spawn", "--n", str(spec.n), "--steps",
-            str(spec.steps), "--seed", str(spec.seed), "--route", spec.route, "--tuning",
-            tuning, "--out", str(run_dir), "--quiet", "--no-record"]
-    if spec.faults:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "scenario.toml").write_text(scenario_toml(spec.faults, spec.n))
-        argv += ["--scenario", str(run_dir / "scenario.toml")]
+def run_distributed_spec(run: ExperimentRun, run_dir: Path) -> tuple[float, float]:
+    """One `launcher spawn --spec` subprocess writing to run_dir; returns (wall s, CPU s)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / "spec-in.json"
+    run_spec(run).save(path)
+    argv = [sys.executable, "-m", "launcher.cli", "spawn", "--spec", str(path), "--out",
+            str(run_dir), "--quiet"]
     t0, c0 = time.perf_counter(), _cpu_s()
     p = subprocess.run(argv, stdin=subprocess.DEVNULL, capture_output=True, text=True)
     if p.returncode != 0 or not (run_dir / "summary.json").exists():
         tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
-        raise RuntimeError(f"spawn {spec.tag} ended with {p.returncode}: {tail}")
+        raise RuntimeError(f"spawn {run.tag} ended with {p.returncode}: {tail}")
     return time.perf_counter() - t0, _cpu_s() - c0
 
 
-def run_one(spec: RunSpec, out_root: Path) -> dict[str, Any]:
+def run_one(spec: ExperimentRun, out_root: Path) -> dict[str, Any]:
     """Run a spec; kept runs leave their outputs in out_root/runs/<tag>, the others in a
     temporary folder that is removed once read."""
     run = run_distributed_spec if spec.engine == "distributed" else run_inprocess_spec
@@ -291,12 +290,12 @@ def run_one(spec: RunSpec, out_root: Path) -> dict[str, Any]:
         return _row(spec, run_dir, run(spec, run_dir), kept=False)
 
 
-def _worker(args: tuple[int, RunSpec, Path]) -> tuple[int, dict[str, Any]]:
+def _worker(args: tuple[int, ExperimentRun, Path]) -> tuple[int, dict[str, Any]]:
     i, spec, out_root = args
     return i, run_one(spec, out_root)
 
 
-def run_all(specs: list[RunSpec], out_root: Path, jobs: int,
+def run_all(specs: list[ExperimentRun], out_root: Path, jobs: int,
             on_done: Callable[[int, dict[str, Any]], None]) -> list[dict[str, Any]]:
     """Run every spec in `jobs` processes, the most expensive first (load balance); the
     rows come back in the order of `specs`."""

@@ -21,7 +21,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from world.faults import FaultPlan
+from launcher.supervision import ChildEvent
+from model.faultplan import FaultPlan
+
+FAULT_EVENTS = {"crash": ChildEvent.CRASH, "pause": ChildEvent.PAUSE,
+                "resume": ChildEvent.RESUME}
 
 
 class FaultControl:
@@ -40,11 +44,10 @@ class FaultControl:
 
     # -- set-up ----------------------------------------------------------------------------
     def world_args(self) -> tuple[list[str], tuple[int, ...]]:
-        """Extra arguments of the world process and the fds it inherits."""
-        path = self.out / "faults.json"
-        path.write_text(self.plan.to_json() + "\n")
+        """Extra arguments of the world process and the fds it inherits (the plan itself
+        is in the run's spec)."""
         self.read_fd, self.write_fd = os.pipe()
-        return ["--faults", str(path), "--control-fd", str(self.write_fd)], (self.write_fd,)
+        return ["--control-fd", str(self.write_fd)], (self.write_fd,)
 
     def world_started(self) -> None:
         assert self.write_fd is not None
@@ -56,7 +59,7 @@ class FaultControl:
     def start_badactor(self, argv: list[str], env: dict[str, str]) -> Any:
         if not self.plan.has("badactor"):
             return None
-        from world.faults import BadActor
+        from model.faultplan import BadActor
 
         watch = sorted({f.target for f in self.plan.faults
                         if isinstance(f, BadActor) and f.mode == "spoof"})
@@ -106,9 +109,7 @@ class FaultControl:
             elif kind == "restart":
                 self._restart(ev, rid)
             elif kind in sig:
-                if kind == "crash":
-                    ch.fault = "crash"
-                ch.paused = kind == "pause"
+                ch.on(FAULT_EVENTS[kind])  # before the signal: its exit is then expected
                 ch.proc.send_signal(sig[kind])
                 self._log(ev, rid, pid=ch.proc.pid, signal=sig[kind].name)
 
@@ -120,7 +121,7 @@ class FaultControl:
             except subprocess.TimeoutExpired:
                 self._log(ev, rid, error=f"old process {old.proc.pid} still running")
                 return
-        ch = self.sup.start_robot(rid, ["--leader-id", "-1"])
+        ch = self.sup.start_robot(rid, ["--restarted"])
         ch.restart = True
         self._log(ev, rid, pid=ch.proc.pid, started=True)
 
@@ -151,9 +152,9 @@ class FaultControl:
         """Paused robots get SIGCONT first, so they can stop politely; the bad actor leaves
         when its stdin closes."""
         for ch in list(self.sup.children):
-            if getattr(ch, "paused", False) and ch.proc.poll() is None:
+            if ch.paused and ch.proc.poll() is None:
                 ch.proc.send_signal(signal.SIGCONT)
-                ch.paused = False
+                ch.on(ChildEvent.RESUME)
         if self.badactor is not None and self.badactor.stdin is not None:
             try:
                 self.badactor.stdin.close()

@@ -73,9 +73,10 @@ def _run_one(name: str, seed: int, out: str, engine: str) -> dict[str, Any]:
     sc = SCENARIOS[name]
     path = Path(out)
     if engine == "inprocess":
-        from launcher.engine import RunConfig, run_inprocess
+        from launcher.engine import run_inprocess
+        from model.spec import spec_for
 
-        return run_inprocess(RunConfig(N_ROBOTS, STEPS, seed), path, plan=sc.plan)
+        return run_inprocess(spec_for(N_ROBOTS, STEPS, seed, faults=sc.plan), path)
     path.mkdir(parents=True, exist_ok=True)
     scen = path / "scenario.toml"
     scen.write_text(sc.plan.to_toml())

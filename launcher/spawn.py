@@ -9,7 +9,6 @@ parent-death signal). The supervisor is a small state machine (`Phase`).
 
 from __future__ import annotations
 
-import enum
 import json
 import os
 import queue
@@ -24,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from launcher.progress import Progress
-from world.faults import FaultPlan
-from world.recording import INBOXES_DEFAULT
+from launcher.supervision import ChildEvent, ChildMachine, ChildState, Phase, next_phase
+from model.spec import RunSpec
 
 STOP_GRACE_S = 5.0
 RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
@@ -128,30 +127,25 @@ class Zygote:
                 pass
 
 
-class Phase(enum.Enum):
-    STARTING = "starting"
-    RUNNING = "running"
-    STOPPING = "stopping"
-    DONE = "done"
-
-
-ALLOWED = {
-    Phase.STARTING: {Phase.RUNNING, Phase.STOPPING},
-    Phase.RUNNING: {Phase.STOPPING},
-    Phase.STOPPING: {Phase.DONE},
-    Phase.DONE: set(),
-}
-
-
 @dataclass
 class Child:
     role: str  # "world", "robot", "recorder" or "badactor" (faults)
     rid: int | None
     proc: Any  # subprocess.Popen, or ForkedProc for robots forked by the zygote
-    stopped_by_us: bool = False
-    fault: str | None = None  # faults: "crash" when a planned crash killed it
-    paused: bool = False  # faults: SIGSTOPped by a planned pause
+    machine: ChildMachine = field(default_factory=ChildMachine)
     restart: bool = False  # faults: started again by a planned restart
+
+    def __post_init__(self) -> None:
+        self.machine.step(ChildEvent.STARTED)
+
+    def on(self, event: ChildEvent) -> None:
+        """Feed the child's state machine; an event after its exit changes nothing."""
+        if self.machine.state is not ChildState.EXITED:
+            self.machine.step(event)
+
+    @property
+    def paused(self) -> bool:
+        return self.machine.state is ChildState.PAUSED
 
     def describe(self) -> dict[str, Any]:
         rc = self.proc.returncode
@@ -167,8 +161,8 @@ class Child:
                 d["signal"] = f"SIG{-rc}"
         else:
             d["exit_code"] = rc
-        if self.fault is not None:
-            d["fault"] = self.fault
+        if self.machine.crashed_by_plan:
+            d["fault"] = "crash"
         if self.restart:
             d["restart"] = True
         return d
@@ -176,23 +170,11 @@ class Child:
 
 @dataclass
 class SpawnConfig:
-    n: int
-    steps: int
-    seed: int
+    spec: RunSpec
     out: Path
-    route: str = "straight"
-    behaviour: str = "formation"
-    tuning: str = "bso"
-    error_filter: float = 1.0  # agents.robot.RobotConfig.error_filter
-    rate_hz: float | None = None
     quiet: bool = False
-    zygote: bool = True  # fork robots from a preloaded server (False: one exec per robot)
-    noop: bool = False  # robots that do no work (the benchmark's messaging ceiling)
     extra_env: dict[str, str] = field(default_factory=dict)
-    record: bool = True  # the recorder process writes out/run.rrd (docs/recording.md)
-    record_inboxes: tuple[int, ...] | None = INBOXES_DEFAULT  # inbox lines (None: every robot)
     command_line: str = ""
-    faults: FaultPlan = field(default_factory=FaultPlan)  # checked against n and steps
 
 
 class Supervisor:
@@ -207,17 +189,16 @@ class Supervisor:
         self.recorder: Child | None = None
         self.faultctl: Any = None  # faults: launcher.faultctl.FaultControl for a fault plan
         self.robot_args: dict[int, list[str]] = {}
+        self.spec_path = cfg.out / "spec.json"
+        self.progress: dict[str, Any] | None = None  # the world's last progress status
+        self.failed: str | None = None  # the world's "failed" reason
 
     def to(self, phase: Phase) -> None:
-        if phase not in ALLOWED[self.phase]:
-            raise RuntimeError(f"supervisor: {self.phase.value} -> {phase.value} not allowed")
-        self.phase = phase
+        self.phase = next_phase(self.phase, phase)
 
     def _common_args(self, endpoint: str) -> list[str]:
-        c = self.cfg
-        return ["--run", self.run_id, "--connect", endpoint, "--seed", str(c.seed),
-                "--route", c.route, "--behaviour", c.behaviour, "--tuning", c.tuning,
-                "--error-filter", str(c.error_filter)]
+        """A child's identity on the bus and the run's spec: never a re-spelled option."""
+        return ["--spec", str(self.spec_path), "--run", self.run_id, "--connect", endpoint]
 
     def _start(self, role: str, rid: int | None, argv: list[str], stdin: int | None = None,
                pass_fds: tuple[int, ...] = ()) -> Child:
@@ -230,19 +211,17 @@ class Supervisor:
         return ch
 
     def start_all(self, endpoint: str) -> None:
-        c = self.cfg
-        world = ["world.node", *self._common_args(endpoint), "--n", str(c.n), "--steps",
-                 str(c.steps), "--out", str(c.out), "--parent-pid", str(os.getpid())]
-        if c.rate_hz is not None:
-            world += ["--rate", str(c.rate_hz)]
-        if c.record:
+        c, spec = self.cfg, self.cfg.spec
+        world = ["world.node", *self._common_args(endpoint), "--out", str(c.out),
+                 "--parent-pid", str(os.getpid())]
+        if spec.record.enabled:
             world += ["--wait-recorder"]
-        # faults: the plan goes to the world, its actions come back over a private pipe
+        # faults: the plan is in the spec; its process actions come back over a private pipe
         fds: tuple[int, ...] = ()
-        if c.faults:
+        if spec.faults:
             from launcher.faultctl import FaultControl
 
-            self.faultctl = FaultControl(self, c.faults, c.out)
+            self.faultctl = FaultControl(self, spec.faults, c.out)
             extra, fds = self.faultctl.world_args()
             world += extra
         self._start("world", None, world, pass_fds=fds)
@@ -255,20 +234,19 @@ class Supervisor:
             if bad is not None:
                 self.children.append(Child("badactor", None, bad))
         # end faults
-        if c.record:
+        if spec.record.enabled:
             self._start_recorder(endpoint)
-        robot_args = {i: ["--id", str(i), *self._common_args(endpoint),
-                          *(["--noop"] if c.noop else [])] for i in range(c.n)}
+        robot_args = {i: ["--id", str(i), *self._common_args(endpoint)] for i in range(spec.n)}
         self.robot_args = robot_args
-        if not c.zygote:
+        if not spec.processes.zygote:
             for i, argv in robot_args.items():
                 self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
         else:
             self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
             for i, argv in robot_args.items():
                 self.zygote.spawn(i, argv)
-            keep = c.faults.has("restart")  # faults: restarted robots fork from it mid-run
-            for i, fp in sorted(self.zygote.collect(c.n, keep_open=keep).items()):
+            keep = spec.faults.has("restart")  # faults: restarted robots fork from it mid-run
+            for i, fp in sorted(self.zygote.collect(spec.n, keep_open=keep).items()):
                 self.children.append(Child("robot", i, fp))
         self.record_event(self._started_line())
 
@@ -288,38 +266,34 @@ class Supervisor:
         return self.children[0]
 
     def check_children(self) -> None:
+        """Feed each child's exit to its state machine; a robot or the recorder that fails
+        without being asked to end is unexpected. (One that exits 0 left on a "done": the
+        world's liveliness log tells whether that was before the run's end, `_left_early`.)
+        The world's end is judged by its exit and its summary; the bad actor is no one's
+        concern."""
         for ch in list(self.children):
             rc = ch.proc.poll()
-            # the world's end is judged by its exit code; the bad actor is no one's concern;
-            # a robot killed by a planned crash (faults) did what the plan said
-            if rc is not None and rc != 0 and not ch.stopped_by_us \
-                    and ch.role in ("robot", "recorder") and ch.fault is None:
-                who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
-                msg = f"{who} (pid {ch.proc.pid}) ended with {rc}"
-                if msg not in self.unexpected:
-                    self.unexpected.append(msg)
-                    print(f"launcher: {msg}", file=sys.stderr)
-                    self.record_event(f"launcher: {msg}", "WARN")
+            if rc is None or ch.machine.state is ChildState.EXITED:
+                continue
+            ch.on(ChildEvent.EXIT)
+            if ch.machine.exit_expected or rc == 0 or ch.role not in ("robot", "recorder"):
+                continue
+            who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
+            how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
+            msg = f"{who} (pid {ch.proc.pid}) ended during the run with {how}"
+            if msg not in self.unexpected:
+                self.unexpected.append(msg)
+                print(f"launcher: {msg}", file=sys.stderr)
+                self.record_event(f"launcher: {msg}", "WARN")
 
     # --- recording (docs/recording.md): the recorder process and its event channel ---
 
     def _start_recorder(self, endpoint: str) -> None:
         c = self.cfg
-        conf = {"mode": "distributed", "n_robots": c.n, "steps": c.steps, "seed": c.seed,
-                "route": c.route, "behaviour": c.behaviour, "tuning": c.tuning,
-                "error_filter": c.error_filter,
-                "clock": "lockstep" if c.rate_hz is None else f"realtime {c.rate_hz} Hz",
-                "zygote": c.zygote, "noop": c.noop, "run_id": self.run_id,
-                "command_line": c.command_line or "(library)",
-                "recorded_inboxes": "all" if c.record_inboxes is None
-                else list(c.record_inboxes)}
-        if c.faults:
-            conf["faults"] = json.loads(c.faults.to_json())
-        inboxes = "all" if c.record_inboxes is None else ",".join(map(str, c.record_inboxes))
         self.recorder = self._start("recorder", None, [
-            "world.recorder", *self._common_args(endpoint), "--n", str(c.n), "--out",
-            str(c.out / "run.rrd"), "--config-json", json.dumps(conf), "--inboxes", inboxes,
-            "--control-stdin", "--parent-pid", str(os.getpid())], stdin=subprocess.PIPE)
+            "world.recorder", *self._common_args(endpoint), "--out", str(c.out / "run.rrd"),
+            "--command-line", c.command_line or "(library)", "--control-stdin",
+            "--parent-pid", str(os.getpid())], stdin=subprocess.PIPE)
 
     def record_event(self, text: str, level: str = "INFO") -> None:
         """One line in the recording's event log (faults and elections can use it too)."""
@@ -364,7 +338,7 @@ class Supervisor:
             rec.proc.stdin.close()
         except OSError:
             pass
-        rec.stopped_by_us = True
+        rec.on(ChildEvent.STOP)
         try:
             rec.proc.wait(timeout=RECORDER_END_S)
         except subprocess.TimeoutExpired:
@@ -389,7 +363,7 @@ class Supervisor:
             if ch.role == "recorder":
                 continue
             if ch.proc.poll() is None:
-                ch.stopped_by_us = True
+                ch.on(ChildEvent.STOP)
                 ch.proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + STOP_GRACE_S
         for ch in self.children:
@@ -420,7 +394,7 @@ def _put_status(sup: Supervisor, data: bytes) -> None:
 
 
 def spawn(cfg: SpawnConfig) -> int:
-    """Run it all; returns the exit code of `launcher spawn`."""
+    """Run it all; returns the exit code of `launcher spawn` (0 only for a whole run)."""
     from wire import keys
     from wire.zsession import bound_endpoint, open_session, router_config
 
@@ -431,36 +405,21 @@ def spawn(cfg: SpawnConfig) -> int:
     # politely, and SIGTERM is a polite stop too
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
+    spec = cfg.spec.check()
     sup = Supervisor(cfg)
     cfg.out.mkdir(parents=True, exist_ok=True)
+    spec.save(sup.spec_path)
     router = open_session(router_config())
     endpoint = bound_endpoint(router)
     sub = router.declare_subscriber(
         keys.world_status(sup.run_id), lambda s: _put_status(sup, s.payload.to_bytes()))
-    bar = Progress(cfg.steps, "spawn", enabled=False if cfg.quiet else None)
+    bar = Progress(spec.steps, "spawn", enabled=False if cfg.quiet else None)
     interrupted = False
     t0 = time.monotonic()
     try:
         sup.start_all(endpoint)
         sup.to(Phase.RUNNING)
-        while sup.world().proc.poll() is None:
-            try:
-                st = sup.status.get(timeout=0.2)
-            except queue.Empty:
-                sup.check_children()
-                continue
-            if not _status_ok(st):  # anyone on the bus can publish there: docs/faults.md
-                continue
-            if st["event"] == "progress":
-                err = st["mean_error_m"]
-                bar.update(st["step"], f"t {st['sim_time_s']:.1f} s, err "
-                           f"{'-' if err is None else f'{err:.3f}'} m, "
-                           f"{st['ticks_per_s']:.0f} ticks/s")
-            elif st["event"] == "ready":
-                sup.startup_s = time.monotonic() - t0
-                if not cfg.quiet:
-                    print(f"launcher: {cfg.n} robots ready {sup.startup_s:.2f} s after "
-                          "launch", file=sys.stderr)
+        _watch(sup, cfg, bar, t0)
     except KeyboardInterrupt:
         interrupted = True
         print("\nlauncher: interrupted, stopping every process", file=sys.stderr)
@@ -484,6 +443,50 @@ def spawn(cfg: SpawnConfig) -> int:
     return _finish(sup, cfg, world_rc, interrupted, time.monotonic() - t0)
 
 
+CHECK_EVERY_S = 0.2
+
+
+def _watch(sup: Supervisor, cfg: SpawnConfig, bar: Progress, t0: float) -> None:
+    """Until the world process ends: show its progress, check every child."""
+    last_check = time.monotonic()
+    warned_late = 0
+    while sup.world().proc.poll() is None:
+        if time.monotonic() - last_check >= CHECK_EVERY_S:
+            sup.check_children()
+            last_check = time.monotonic()
+        try:
+            st = sup.status.get(timeout=CHECK_EVERY_S)
+        except queue.Empty:
+            continue
+        if not _status_ok(st):  # anyone on the bus can publish there: docs/faults.md
+            continue
+        if st["event"] == "progress":
+            sup.progress = st
+            err = st["mean_error_m"]
+            bar.update(st["step"], f"t {st['sim_time_s']:.1f} s, err "
+                       f"{'n/a' if err is None else f'{err:.3f}'} m, "
+                       f"{st['ticks_per_s']:.0f} ticks/s")
+            if not cfg.quiet:
+                warned_late = _warn_late(st, warned_late)
+        elif st["event"] == "ready":
+            sup.startup_s = time.monotonic() - t0
+            if not cfg.quiet:
+                print(f"launcher: {cfg.spec.n} robots ready {sup.startup_s:.2f} s after "
+                      "launch", file=sys.stderr)
+        elif st["event"] == "failed":
+            sup.failed = str(st.get("reason", "unknown"))
+
+
+def _warn_late(st: dict[str, Any], warned: int) -> int:
+    """A console line when late ticks first appear, and each time they double."""
+    late = st.get("late_ticks")
+    if not isinstance(late, int) or late <= warned or (warned and late < 2 * warned):
+        return warned
+    print(f"launcher: {late} late ticks so far (a robot's outbox missed its tick) at step "
+          f"{st['step']}", file=sys.stderr)
+    return late
+
+
 def _status_ok(st: Any) -> bool:
     """A world status the loop can read: progress needs its fields with the right types."""
     if not isinstance(st, dict) or not isinstance(st.get("event"), str):
@@ -496,37 +499,101 @@ def _status_ok(st: Any) -> bool:
             and (st.get("mean_error_m") is None or isinstance(st.get("mean_error_m"), num)))
 
 
+def _read_summary(path: Path) -> dict[str, Any] | None:
+    try:
+        got = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return got if isinstance(got, dict) else None
+
+
+def _salvaged(sup: Supervisor, cfg: SpawnConfig) -> dict[str, Any]:
+    """A summary for a run whose world wrote none (it was killed, or never started): what
+    the CSVs it left hold (whole rows) and the last progress it reported."""
+    from world import runlog
+
+    spec = cfg.spec
+    got: dict[str, Any] = {}
+    salvage = getattr(runlog, "salvage", None)
+    if salvage is not None:
+        try:
+            got = salvage(cfg.out)
+        except (OSError, ValueError) as exc:
+            got = {"error": str(exc)}
+    reported = sup.progress["step"] if sup.progress else 0
+    steps = max(int(got.get("steps", 0) or 0), reported)
+    return {"mode": "distributed", **spec.describe(), "steps": steps,
+            "clock": spec.clock.name, "interrupted": True, "salvaged": got,
+            "last_progress_step": reported}
+
+
+def _left_early(sup: Supervisor, summary: dict[str, Any]) -> list[int]:
+    """Robots that left the bus while the run went on without a planned fault (a robot
+    ended by a forged "done" exits 0, so only the world's liveliness log shows it)."""
+    planned = {ch.rid for ch in sup.children if ch.role == "robot" and (
+        ch.machine.crashed_by_plan or ChildState.PAUSED in ch.machine.history or ch.paused)}
+    last = int(summary.get("steps", 0)) - 1
+    out = set()
+    for ev in summary.get("liveliness_events", []):
+        if ev.get("event") == "down" and ev.get("tick", last) < last \
+                and ev.get("robot") not in planned:
+            out.add(int(ev["robot"]))
+    return sorted(out)
+
+
+def _verdict(sup: Supervisor, cfg: SpawnConfig, summary: dict[str, Any],
+             world_rc: int | None, interrupted: bool) -> tuple[int, str]:
+    """(exit code, one line) for how the run ended."""
+    steps, want = summary.get("steps", 0), cfg.spec.steps
+    if interrupted:
+        return 130, f"interrupted (Ctrl-C) at step {steps} of {want}"
+    if sup.failed is not None:
+        return 1, f"the run did not start: {sup.failed}"
+    if world_rc != 0:
+        how = "did not end" if world_rc is None else (
+            f"was killed by signal {-world_rc}" if world_rc < 0 else f"exited with {world_rc}")
+        return 1, f"the world process {how} at step {steps} of {want}"
+    if steps < want:
+        return 1, f"the run stopped at step {steps} of {want}"
+    if sup.unexpected:
+        return 1, f"{len(sup.unexpected)} process(es) ended during the run: " + \
+            "; ".join(sup.unexpected)
+    return 0, f"completed {steps} of {want} steps"
+
+
 def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted: bool,
             wall_s: float) -> int:
     path = cfg.out / "summary.json"
-    summary: dict[str, Any] = json.loads(path.read_text()) if path.exists() else {
-        "mode": "distributed", "n_robots": cfg.n, "steps": 0, "seed": cfg.seed}
+    summary = _read_summary(path) or _salvaged(sup, cfg)
+    for rid in _left_early(sup, summary):
+        msg = f"robot {rid} left the bus during the run (no planned fault)"
+        if not any(m.startswith(f"robot {rid} ") for m in sup.unexpected):
+            sup.unexpected.append(msg)
+            print(f"launcher: {msg}", file=sys.stderr)
     summary["processes"] = [ch.describe() for ch in sup.children]
     summary["unexpected_exits"] = sup.unexpected
     summary["launcher_wall_s"] = wall_s
     summary["startup_s"] = sup.startup_s
+    code, line = _verdict(sup, cfg, summary, world_rc, interrupted)
+    summary["end"] = {"ok": code == 0, "exit_code": code, "reason": line,
+                      "steps": summary.get("steps", 0), "of": cfg.spec.steps}
     if sup.faultctl is not None:
         summary.update(sup.faultctl.summary())
     if sup.recorder is not None:  # after the fault actions: the recorder gets it all
         sup.end_recording(summary)
         summary["processes"] = [ch.describe() for ch in sup.children]
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    if interrupted:
-        return 130
-    if world_rc != 0:
-        print(f"launcher: the world process ended with {world_rc}; outputs in {cfg.out}/",
-              file=sys.stderr)
-        return 1
-    if sup.unexpected:
-        print(f"launcher: {len(sup.unexpected)} process(es) died during the run; "
-              f"summary in {path}", file=sys.stderr)
-        return 1
-    err = summary.get("mean_error_m")
-    sep = summary.get("min_separation_m")
-    print(f"mean error {err if err is None else round(err, 4)} m, convergence step "
-          f"{summary.get('convergence_step')}, min separation "
-          f"{'-' if sep is None else f'{sep:.3f}'} m, valid V "
-          f"{summary.get('valid_v')}, {summary['timing']['steps_per_s']:.0f} ticks/s")
-    print(f"outputs in {cfg.out}/ (summary.json, swarm.csv, robots.csv, poses.csv"
-          f"{', run.rrd' if cfg.record else ''})")
+    if code != 0:
+        print(f"launcher: {line}; outputs in {cfg.out}/", file=sys.stderr)
+        return code
+    for text in _console_lines(summary):
+        print(text)
+    print(f"outputs in {cfg.out}/ (spec.json, summary.json, swarm.csv, robots.csv, poses.csv"
+          f"{', run.rrd' if cfg.spec.record.enabled else ''})")
     return 0
+
+
+def _console_lines(summary: dict[str, Any]) -> list[str]:
+    from launcher.report import summary_lines
+
+    return summary_lines(summary)

@@ -257,3 +257,16 @@ def _section(name: str, cls: type, d: Any) -> Any:
             v = float(v)
         args[key] = v
     return cls(**args)
+
+
+def spec_for(n: int, steps: int, seed: int, route: str = "straight", *,
+             faults: FaultPlan | None = None, record: bool = False,
+             inboxes: tuple[int, ...] | None = INBOXES_DEFAULT, rate_hz: float | None = None,
+             **control: Any) -> RunSpec:
+    """A checked spec in one call, for scripts and tests: `control` takes ControlSpec's
+    fields (behaviour, tuning, fixed_gains, error_filter); recording is off unless asked."""
+    if "fixed_gains" in control and control["fixed_gains"] is not None:
+        control["fixed_gains"] = tuple(control["fixed_gains"])
+    return RunSpec(n=n, steps=steps, seed=seed, route=route, control=ControlSpec(**control),
+                   faults=faults or FaultPlan(), clock=ClockSpec(rate_hz),
+                   record=RecordSpec(record, inboxes)).check()

@@ -55,10 +55,11 @@ def spawn(n: int, steps: int, record: bool) -> tuple[float, int]:
 
 
 def inprocess(n: int, steps: int, record: bool) -> tuple[float, int]:
-    from launcher.engine import RunConfig, run_inprocess
+    from launcher.engine import run_inprocess
+    from model.spec import spec_for
 
     with tempfile.TemporaryDirectory() as tmp:
-        s = run_inprocess(RunConfig(n, steps, 1), Path(tmp), record=record)
+        s = run_inprocess(spec_for(n, steps, 1, record=record), Path(tmp))
         rrd = Path(tmp) / "run.rrd"
         return s["timing"]["steps_per_s"], rrd.stat().st_size if rrd.exists() else 0
 

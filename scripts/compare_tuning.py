@@ -17,16 +17,15 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from agents.bso import BsoConfig, BsoOs
-from agents.robot import DEFAULT_FIXED_GAINS, RobotConfig
-from agents.route import named_route
+from agents.robot import DEFAULT_FIXED_GAINS
 from agents.tuner import GainBounds
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 
 STEPS = {("straight", 5): 1000, ("straight", 21): 1500, ("straight", 51): 4000,
          ("uturn", 5): 2500, ("uturn", 21): 2500, ("uturn", 51): 4500}  # = experiments.steps_for
@@ -35,9 +34,7 @@ SEARCH_SEEDS = (101, 102)
 
 def one_run(args: tuple) -> dict:  # type: ignore[type-arg]
     n, steps, seed, route, tuning, gains = args
-    rc = replace(RobotConfig(), route=named_route(route), tuning=tuning,
-                 fixed_gains=tuple(gains))
-    s = run_inprocess(RunConfig(n, steps, seed, route, robot=rc), None)
+    s = run_inprocess(spec_for(n, steps, seed, route, tuning=tuning, fixed_gains=gains), None)
     return {"n": n, "route": route, "tuning": tuning, "seed": seed, "steps": steps,
             "mean_error_m": s["mean_error_m"], "convergence_step": s["convergence_step"],
             "valid_v": s["valid_v"], "min_separation_m": s["min_separation_m"],

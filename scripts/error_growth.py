@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from agents.route import LEADER_SPEED_MPS, named_route, route_length  # noqa: E402
-from launcher.engine import RunConfig, run_inprocess  # noqa: E402
+from launcher.engine import run_inprocess  # noqa: E402
+from model.spec import spec_for  # noqa: E402
 
 WINDOW = 100
 STILL_M = 0.05  # a follower this far off its slot at the end counts as "left off"
@@ -56,7 +57,7 @@ def one(job: tuple[int, int, str, int]) -> dict[str, Any]:
     errs: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        s = run_inprocess(RunConfig(n, steps, seed, route), out,
+        s = run_inprocess(spec_for(n, steps, seed, route), out,
                           on_step=lambda k, e: errs.append(e))
         per: dict[int, list[float]] = defaultdict(list)
         tgt: dict[int, int] = {}

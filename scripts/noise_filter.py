@@ -28,9 +28,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from agents.robot import make_config  # noqa: E402
-from launcher.engine import RunConfig, run_inprocess  # noqa: E402
+from launcher.engine import run_inprocess  # noqa: E402
 from launcher.experiments import BEST_FIXED_GAINS  # noqa: E402
+from model.spec import spec_for  # noqa: E402
 from world.faults import FaultPlan, Noise  # noqa: E402
 
 LEVELS = ((0.0, 0.0), (0.01, 0.005), (0.02, 0.01), (0.05, 0.02))  # range m, bearing rad
@@ -42,13 +42,11 @@ NOISE_STEP = 300
 
 def one(job: tuple[str, float, tuple[float, float], int, int]) -> dict[str, Any]:
     ctrl, a, (rm, br), seed, steps = job
-    rc = make_config(tuning=CONTROLLERS[ctrl], error_filter=a)
-    if CONTROLLERS[ctrl] == "fixed":
-        from dataclasses import replace
-
-        rc = replace(rc, fixed_gains=BEST_FIXED_GAINS)
+    tuning = CONTROLLERS[ctrl]
+    gains = BEST_FIXED_GAINS if tuning == "fixed" else None
     plan = FaultPlan((Noise(NOISE_STEP, rm, br),)) if rm or br else None
-    s = run_inprocess(RunConfig(11, steps, seed, robot=rc), None, plan=plan)
+    s = run_inprocess(spec_for(11, steps, seed, tuning=tuning, error_filter=a,
+                               fixed_gains=gains, faults=plan), None)
     ok = s["convergence_step"] is not None and s["valid_v"]
     return {"controller": ctrl, "filter": a, "range_m": rm, "bearing_rad": br, "seed": seed,
             "converged": ok, "mean_error_m": s["mean_error_m"],

@@ -11,13 +11,14 @@ import json
 import sys
 from pathlib import Path
 
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 
 
 def main() -> int:
     rows = []
     for n in (21, 51):
-        s = run_inprocess(RunConfig(n, 1000, 1), None)
+        s = run_inprocess(spec_for(n, 1000, 1), None)
         t = s["timing"]
         rows.append((n, t["steps_per_s"], t["wall_s"]))
         print(f"N={n}: {t['steps_per_s']:.1f} steps/s, 1000 steps in {t['wall_s']:.1f} s",

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 from bus import alive, descendants, router, run_world_and_robots, start, stop, wait_until
 
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 from wire import keys
 from wire.messages import decode_inbox, decode_truth, encode, outbox_message
 
@@ -36,7 +37,6 @@ def test_spawn_with_noise_and_error_filter_equals_simulate(tmp_path: Path) -> No
     """--error-filter reaches the robot processes: under sensor noise (a seeded world
     draw), the distributed run equals the in-process one with the same filter, and differs
     from the unfiltered one."""
-    from agents.robot import make_config
     from world.faults import FaultPlan, Noise
 
     scen = tmp_path / "noise.toml"
@@ -45,17 +45,16 @@ def test_spawn_with_noise_and_error_filter_equals_simulate(tmp_path: Path) -> No
                   "--error-filter", "0.3", "--scenario", str(scen))
     assert rc == 0 and s["error_filter"] == 0.3
     plan = FaultPlan((Noise(0, 0.02, 0.01),))
-    ref = run_inprocess(RunConfig(5, 300, 2, robot=make_config(error_filter=0.3)), None,
-                        plan=plan)
+    ref = run_inprocess(spec_for(5, 300, 2, error_filter=0.3, faults=plan), None)
     assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
-    raw = run_inprocess(RunConfig(5, 300, 2), None, plan=plan)
+    raw = run_inprocess(spec_for(5, 300, 2, faults=plan), None)
     assert max_pose_diff(raw["final_poses"], ref["final_poses"]) > 1e-3
 
 
 def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
     rc, s = spawn(tmp_path / "d", "--n", "7", "--steps", "1000", "--seed", "2")
     assert rc == 0
-    ref = run_inprocess(RunConfig(7, 1000, 2), None)
+    ref = run_inprocess(spec_for(7, 1000, 2), None)
     assert s["mode"] == "distributed"
     assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
     assert s["mean_error_m"] == ref["mean_error_m"] and s["mean_error_m"] <= 0.05
@@ -171,7 +170,7 @@ def test_hostile_messages_are_counted_and_dropped(tmp_path: Path) -> None:
             stop([world, robots])
     summ = json.loads((tmp_path / "summary.json").read_text())
     assert summ["messages"]["invalid"] == sent, summ["messages"]
-    ref = run_inprocess(RunConfig(n, steps, 3), None)
+    ref = run_inprocess(spec_for(n, steps, 3), None)
     assert max_pose_diff(summ["final_poses"], ref["final_poses"]) <= 1e-9  # unharmed
 
 
@@ -225,7 +224,7 @@ def test_two_runs_at_once_do_not_meet(tmp_path: Path) -> None:
         s = json.loads((tmp_path / str(i) / "summary.json").read_text())
         m = s["messages"]
         assert m["delivered"] == m["sent"] == 900 and m["invalid"] == m["late"] == 0
-        ref = run_inprocess(RunConfig(3, 300, i), None)
+        ref = run_inprocess(spec_for(3, 300, i), None)
         assert s["final_poses"] == ref["final_poses"]
 
 
@@ -267,7 +266,7 @@ def test_robot_killed_mid_run_world_goes_on_launcher_exits_1(tmp_path: Path) -> 
 def test_spawn_without_fork_server_gives_the_same_run(tmp_path: Path) -> None:
     rc, s = spawn(tmp_path, "--n", "3", "--steps", "200", "--seed", "5", "--no-zygote")
     assert rc == 0 and len(s["processes"]) == 4
-    assert s["final_poses"] == run_inprocess(RunConfig(3, 200, 5), None)["final_poses"]
+    assert s["final_poses"] == run_inprocess(spec_for(3, 200, 5), None)["final_poses"]
 
 
 def test_idle_robot_stays_while_the_world_talks() -> None:

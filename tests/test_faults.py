@@ -16,7 +16,8 @@ import pytest
 from bus import router, run_world_and_robots, stop
 
 from launcher import cli
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 from wire import keys
 from wire.messages import decode_inbox, decode_truth
 from world.faultmetrics import LeaderTrace, components, fault_metrics, recovery_step, settled
@@ -205,7 +206,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def test_inprocess_crash_leaves_a_silent_still_body(tmp_path: Path) -> None:
     plan = FaultPlan((Crash(100, (3,)), Crash(100, (5,), remove=True)))
-    s = run_inprocess(RunConfig(7, 200, 2), tmp_path, plan=plan)
+    s = run_inprocess(spec_for(7, 200, 2, faults=plan), tmp_path)
     poses = [r for r in _rows(tmp_path / "poses.csv") if r["id"] == "3"]
     assert len({(r["x"], r["y"], r["theta"]) for r in poses[100:]}) == 1  # stands still
     assert len({(r["x"], r["y"]) for r in poses[:100]}) > 1
@@ -313,8 +314,7 @@ def test_leader_kill_is_a_real_sigkill_and_the_body_stays(leader_kill: dict[str,
     assert s["bodies"]["0"]["present"] and len(s["bodies"]["0"]["seen_by"]) >= 3
     m = s["messages"]
     assert m["sent"] == m["delivered"] == 11 * 300 + 10 * 900 and m["missed"] == 0
-    ref = run_inprocess(RunConfig(11, 1200, 1), None,
-                        plan=FaultPlan((Crash(300, "leader"),)))
+    ref = run_inprocess(spec_for(11, 1200, 1, faults=FaultPlan((Crash(300, "leader"),))), None)
     assert s["final_poses"] == ref["final_poses"]  # a lockstep fault run is reproducible
     assert s["faults"] == ref["faults"]
 
@@ -363,7 +363,7 @@ def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
     rc, s, err = spawn(tmp_path, "--n", "11", "--steps", "1000", "--seed", "3", "--scenario",
                        str(EXAMPLE), record=True)
     assert rc == 0, err
-    ref = run_inprocess(RunConfig(11, 1000, 3), None, plan=load_scenario(EXAMPLE))
+    ref = run_inprocess(spec_for(11, 1000, 3, faults=load_scenario(EXAMPLE)), None)
     assert s["final_poses"] == ref["final_poses"]
     assert s["links"] == ref["links"] and s["leaders_over_time"] == ref["leaders_over_time"]
     assert [(e["step"], e["kind"], e["ids"]) for e in s["events"]] == \

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 
 pytestmark = [
     pytest.mark.timeout(240),
@@ -83,5 +84,5 @@ def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> 
                 p.wait()
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["messages"]["delivered"] == n * steps
-    ref = run_inprocess(RunConfig(n, steps, 4), None)
+    ref = run_inprocess(spec_for(n, steps, 4), None)
     assert s["final_poses"] == ref["final_poses"]

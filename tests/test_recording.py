@@ -18,7 +18,8 @@ from bus import alive, descendants, start, stop, wait_until
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 from wire.messages import (
     WireError,
     decode_inbox,
@@ -104,7 +105,7 @@ def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ig
 
 def test_inprocess_recording_holds_the_run(tmp_path: Path) -> None:
     n, steps = 5, 300
-    s = run_inprocess(RunConfig(n, steps, 1), tmp_path, record=True)
+    s = run_inprocess(spec_for(n, steps, 1, record=True), tmp_path)
     rrd = tmp_path / "run.rrd"
     check_recording(rrd, s, n, steps)
     _, msgs = scalars(rrd, "/swarm/messages")
@@ -112,7 +113,7 @@ def test_inprocess_recording_holds_the_run(tmp_path: Path) -> None:
     text = [e for _, e in events(rrd)]
     assert text[0].startswith("start:") and text[-1].startswith("end:")
     final = column(rrd, "/world/robots", "Points2D:positions")[1][-1]
-    assert np.allclose(final[1], run_inprocess(RunConfig(n, steps - 1, 1), None)[
+    assert np.allclose(final[1], run_inprocess(spec_for(n, steps - 1, 1), None)[
         "final_poses"]["1"][:2], atol=1e-5)  # positions of the last frame are float32
 
 
@@ -281,7 +282,7 @@ def test_faults_and_leaders_in_the_inprocess_recording(tmp_path: Path) -> None:
     """Each fault once at its step (summary.json lists them again), who leads as the
     summary says, and the crashed leader still on the map, standing still."""
     plan = FaultPlan((Crash(150, "leader"), Drop(0, 0.3)))
-    s = run_inprocess(RunConfig(7, 400, 1), tmp_path, record=True, plan=plan)
+    s = run_inprocess(spec_for(7, 400, 1, record=True, faults=plan), tmp_path)
     ev = events(tmp_path / "run.rrd")
     assert [(k, e.split(" (")[0]) for k, e in ev if e.startswith("fault ")] == [
         (0, "fault drop at step 0"), (150, "fault crash robots [0] at step 150")]

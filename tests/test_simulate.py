@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 from agents.robot import Robot, RobotConfig
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
+from model.spec import spec_for
 
 
 def simulate(tmp: Path, *args: str) -> dict:  # type: ignore[type-arg]
@@ -43,13 +44,13 @@ def test_n51_converges(tmp_path: Path) -> None:
 
 
 def test_same_seed_same_summary(tmp_path: Path) -> None:
-    a = run_inprocess(RunConfig(7, 300, 3), tmp_path / "a")
-    b = run_inprocess(RunConfig(7, 300, 3), tmp_path / "b")
+    a = run_inprocess(spec_for(7, 300, 3), tmp_path / "a")
+    b = run_inprocess(spec_for(7, 300, 3), tmp_path / "b")
     a.pop("timing"), b.pop("timing")
     assert a == b
     csv_a, csv_b = tmp_path / "a" / "robots.csv", tmp_path / "b" / "robots.csv"
     assert csv_a.read_bytes() == csv_b.read_bytes()
-    c = run_inprocess(RunConfig(7, 300, 4), None)
+    c = run_inprocess(spec_for(7, 300, 4), None)
     assert c["final_poses"] != a["final_poses"]
 
 
@@ -102,16 +103,10 @@ def test_flocking_mode_aggregates_without_collisions(tmp_path: Path) -> None:
     assert spread("599") < 0.3 * spread("0")  # the followers gather (11.8 m -> 1.3 m)
 
 
-def test_the_route_of_a_run_config_reaches_the_robots() -> None:
-    import pytest
+def test_the_route_of_a_run_spec_reaches_the_robots() -> None:
+    from agents.config import robot_config
+    from agents.route import route_length, uturn_route
 
-    from agents.robot import make_config
-    from agents.route import uturn_route
-
-    assert RunConfig(5, 10, 1, "uturn").robot.route == uturn_route()
-    assert RunConfig(5, 10, 1, "uturn", robot=make_config("uturn")).robot.route == uturn_route()
-    with pytest.raises(ValueError, match="differs from the robot config"):
-        RunConfig(5, 10, 1, "uturn", robot=make_config("straight", tuning="fixed"))
-    from agents.route import route_length
-
-    assert route_length(RunConfig(5, 10, 1, "long").robot.route) == 100.0
+    assert robot_config(spec_for(5, 10, 1, "uturn")).route == uturn_route()
+    assert robot_config(spec_for(5, 10, 1, "uturn", tuning="fixed")).tuning == "fixed"
+    assert route_length(robot_config(spec_for(5, 10, 1, "long")).route) == 100.0

@@ -74,6 +74,22 @@ def check_bus_arguments(p: Any, args: Any) -> None:
         p.error("give exactly one of --connect and --zenoh-config")
 
 
+def add_spec_argument(p: Any) -> None:
+    """--spec FILE: the run spec (model/spec.py), the whole description of the run."""
+    p.add_argument("--spec", type=Path, required=True,
+                   help="the run's spec.json (launcher writes it; model/spec.py)")
+
+
+def load_spec(p: Any, path: Path) -> Any:
+    """The checked RunSpec at `path`, or one line on stderr and exit 2 (argparse `p`)."""
+    from model.spec import RunSpec, SpecError
+
+    try:
+        return RunSpec.load(path)
+    except SpecError as exc:
+        p.error(str(exc))
+
+
 def open_session(cfg: Any) -> Any:
     import zenoh
 

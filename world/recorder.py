@@ -14,7 +14,8 @@ across machines) it ends on the world's "done" or "failed" status, or on Ctrl-C 
 Either way it writes the file's footer before it exits; a SIGKILL loses at most the last
 second (world.recording.FLUSH_EVERY_S).
 
-    python -m world.recorder --run RUN --connect tcp/127.0.0.1:7447 --n 11 --out DIR/run.rrd
+    python -m world.recorder --spec DIR/spec.json --run RUN --connect tcp/127.0.0.1:7447 \
+        --out DIR/run.rrd
 """
 
 from __future__ import annotations
@@ -31,13 +32,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from agents.robot import BEHAVIOURS, TUNINGS, make_config
-from agents.route import ROUTE_NAMES
+from model.geometry import L_D_M
+from model.kinematics import DT_S
+from model.routes import named_route
+from model.spec import RunSpec
 from wire import keys
 from wire.messages import WireError, decode_truth
 from wire.proc import die_with_parent
-from wire.zsession import add_bus_arguments, check_bus_arguments
-from world.recording import FLUSH_EVERY_S, INBOXES_DEFAULT, end_line, package_versions, tick_frame
+from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
+from world.recording import FLUSH_EVERY_S, end_line, recording_config, tick_frame
 from world.sensing import SENSOR_RANGE_M
 
 END_WAIT_S = 3.0  # after the end message: how long to wait for the world's last ticks
@@ -47,57 +50,33 @@ RATE_WINDOW = 20  # ticks over which the recorded ticks/s is measured
 
 @dataclass(frozen=True)
 class RecorderConfig:
+    spec: RunSpec
     run: str
     connect: str | None
     zenoh_config: Path | None
-    n: int
-    seed: int
-    route: str
-    behaviour: str
-    tuning: str
     out: Path
-    config: dict[str, Any]
-    inboxes: tuple[int, ...] | None
+    command_line: str | None
     parent_pid: int | None
     control_stdin: bool
 
-
-def _inboxes(text: str) -> tuple[int, ...] | None:
-    if text == "all":
-        return None
-    try:
-        return tuple(int(x) for x in text.split(",") if x)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--inboxes must be ids or all, got {text!r}") from None
+    @property
+    def n(self) -> int:
+        return self.spec.n
 
 
 def parse(argv: list[str] | None) -> RecorderConfig:
     p = argparse.ArgumentParser(prog="world.recorder")
     add_bus_arguments(p)
-    p.add_argument("--n", type=int, required=True)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--route", choices=ROUTE_NAMES, default="straight")
-    p.add_argument("--behaviour", choices=BEHAVIOURS, default="formation")
-    p.add_argument("--tuning", choices=TUNINGS, default="bso")
-    p.add_argument("--error-filter", type=float, default=1.0)  # the robots' (not used here)
+    add_spec_argument(p)
     p.add_argument("--out", type=Path, required=True, help="the .rrd file to write")
-    p.add_argument("--config-json", default="{}", help="run configuration to log (JSON)")
-    p.add_argument("--inboxes", type=_inboxes,
-                   default=",".join(map(str, INBOXES_DEFAULT)), help="ids, or all")
+    p.add_argument("--command-line", default=None, help="the run's command line, to log")
     p.add_argument("--control-stdin", action="store_true",
                    help="supervised: events and the end come as JSON lines on stdin")
     a = p.parse_args(argv)
-    if not 0 < a.error_filter <= 1:
-        p.error(f"--error-filter must be in (0, 1], got {a.error_filter}")
     check_bus_arguments(p, a)
-    try:
-        conf = json.loads(a.config_json)
-    except ValueError:
-        p.error("--config-json is not JSON")
-    inboxes = _inboxes(a.inboxes) if isinstance(a.inboxes, str) else a.inboxes
-    return RecorderConfig(keys.check_run_id(a.run), a.connect, a.zenoh_config, a.n, a.seed,
-                          a.route, a.behaviour, a.tuning, a.out, conf, inboxes,
-                          a.parent_pid, a.control_stdin)
+    return RecorderConfig(load_spec(p, a.spec), keys.check_run_id(a.run), a.connect,
+                          a.zenoh_config, a.out, a.command_line, a.parent_pid,
+                          a.control_stdin)
 
 
 class TickLog:
@@ -169,16 +148,17 @@ def run(cfg: RecorderConfig) -> int:
     signal.signal(signal.SIGTERM, lambda s, f: stop.set())
     signal.signal(signal.SIGINT, signal.SIG_IGN if cfg.control_stdin else
                   (lambda s, f: stop.set()))
-    robot_cfg = make_config(cfg.route, cfg.behaviour, cfg.tuning)
     from world.recording import Recorder
 
-    conf = {**cfg.config, "versions": package_versions()}
+    spec = cfg.spec
+    conf = recording_config(spec, "distributed", cfg.command_line, run_id=cfg.run,
+                            zygote=spec.processes.zygote, noop=spec.processes.noop)
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
-    rec = Recorder(cfg.out, cfg.run, conf, cfg.n, robot_cfg.dt_s, robot_cfg.route,
-                   SENSOR_RANGE_M, cfg.inboxes)
-    rec.event(f"start: {cfg.n} robots, one process each (spawn), seed {cfg.seed}, run "
+    rec = Recorder(cfg.out, cfg.run, conf, spec.n, DT_S, named_route(spec.route),
+                   SENSOR_RANGE_M, spec.record.inboxes)
+    rec.event(f"start: {spec.n} robots, one process each (spawn), seed {spec.seed}, run "
               f"{cfg.run}", step=0)
-    return _follow(cfg, rec, robot_cfg.l_d_m, stop)
+    return _follow(cfg, rec, L_D_M, stop)
 
 
 class Follower:

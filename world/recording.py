@@ -458,5 +458,24 @@ def end_line(summary: dict[str, Any]) -> str:
             + ("" if tps is None else f", {tps:.0f} ticks/s"))
 
 
+def recording_config(spec: Any, mode: str, command_line: str | None,
+                     **extra: Any) -> dict[str, Any]:
+    """The run configuration a recording shows, from the run spec (both engines)."""
+    from model.geometry import L_D_M
+    from world.sensing import SENSOR_RANGE_M
+
+    ib = spec.record.inboxes
+    conf: dict[str, Any] = {"mode": mode, **spec.describe(), "clock": spec.clock.name,
+                            "l_d_m": L_D_M, "sensor_range_m": SENSOR_RANGE_M,
+                            "command_line": command_line or "(library)",
+                            "recorded_inboxes": "all" if ib is None else list(ib), **extra,
+                            "versions": package_versions()}
+    if spec.control.fixed_gains is not None:
+        conf["fixed_gains"] = list(spec.control.fixed_gains)
+    if spec.faults:
+        conf["faults"] = spec.faults.describe()
+    return conf
+
+
 def command_line() -> str:
     return " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])

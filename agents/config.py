@@ -1,0 +1,21 @@
+"""A robot's configuration from the run spec: the one place where the spec's `control`
+section becomes a RobotConfig, for the in-process engine and the robot process alike."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
+from model.spec import BEHAVIOURS as SPEC_BEHAVIOURS
+from model.spec import TUNINGS as SPEC_TUNINGS
+from model.spec import RunSpec
+
+assert BEHAVIOURS == SPEC_BEHAVIOURS and TUNINGS == SPEC_TUNINGS, "spec and robot disagree"
+
+
+def robot_config(spec: RunSpec) -> RobotConfig:
+    c = spec.control
+    cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter)
+    if c.fixed_gains is not None:
+        cfg = replace(cfg, fixed_gains=tuple(c.fixed_gains))
+    return cfg
