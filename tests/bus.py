@@ -87,14 +87,24 @@ def descendants(pid: int) -> list[int]:
 
 def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path,  # type: ignore[no-untyped-def]
                          config_file: bool = False, world_args: tuple[str, ...] = ()):
-    """A world process and one `launcher robots` process for ids 0..n-1 (seed 3) on ep."""
+    """A world process and one `launcher robots` process for ids 0..n-1 (seed 3) on ep, as
+    on several machines: the world's options make the run spec, saved first to a file that
+    every process reads (`--spec FILE`)."""
+    from launcher.cli import build_parser, spec_from_args
+
     bus = ["--connect", ep]
     if config_file:  # a standard Zenoh JSON5 config instead of --connect
         cfg = out / "zenoh.json5"
+        cfg.parent.mkdir(parents=True, exist_ok=True)
         cfg.write_text('{ mode: "client", connect: { endpoints: ["' + ep + '"] } }')
         bus = ["--zenoh-config", str(cfg)]
-    world = start("launcher.cli", "world", "--run", run, *bus, "--n", str(n),
-                  "--steps", str(steps), "--seed", "3", "--out", str(out), "--quiet", *world_args)
+    args = build_parser().parse_args(["world", "--run", run, "--connect", ep, "--n", str(n),
+                                      "--steps", str(steps), "--seed", "3", *world_args])
+    spec_path = out.parent / f"{out.name}-spec.json"
+    spec_path.parent.mkdir(parents=True, exist_ok=True)
+    spec_from_args(args, "world").save(spec_path)
+    world = start("launcher.cli", "world", "--run", run, *bus, "--spec", str(spec_path),
+                  "--out", str(out), "--quiet")
     robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
-                   f"0-{n - 1}", "--seed", "3")
+                   f"0-{n - 1}", "--spec", str(spec_path))
     return world, robots

@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -273,8 +274,10 @@ def test_idle_robot_stays_while_the_world_talks() -> None:
     """A robot the world does not serve (one not arrived yet) stays while the world's
     status goes on, and leaves on its --idle-timeout once the world falls silent."""
     with router() as (s, ep):
-        robot = start("agents.node", "--id", "2", "--run", "idle", "--connect", ep,
-                      "--idle-timeout", "1.0", stderr=subprocess.PIPE, text=True)
+        spec = Path(tempfile.mkdtemp()) / "spec.json"
+        spec_for(3, 100, 1).save(spec)
+        robot = start("agents.node", "--id", "2", "--run", "idle", "--connect", ep, "--spec",
+                      str(spec), "--idle-timeout", "1.0", stderr=subprocess.PIPE, text=True)
         try:
             pub = s.declare_publisher(keys.world_status("idle"))
             t0 = time.monotonic()

@@ -104,7 +104,6 @@ def test_the_swarm_changing_scenarios(tmp_path: Path) -> None:
     (["scalability", "--runs", "0"], "--runs must be in [1, 1000]"),
     (["scalability", "--engine", "cloud"], "invalid choice: 'cloud'"),
     (["faults", "--sizes", "5"], "experiment faults runs its own scenarios"),
-    (["baselines", "--engine", "distributed"], "baselines runs in-process only"),
     (["formation", "--jobs", "-2"], "--jobs must be in [1, 256]"),
 ])
 def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:

@@ -467,7 +467,8 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
 def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
     """Malformed messages are counted and dropped; spoofed outboxes on a robot's key are
     caught as duplicates (not prevented); forged statuses cannot make the launcher signal
-    anything, but a forged "done" does stop the robots."""
+    anything, but a forged "done" does stop the robots (keys are not authenticated), and
+    the launcher then calls the run a failure: exit 1, the robots named."""
     scen = tmp_path / "b.toml"
     scen.write_text('[[fault]]\nkind = "badactor"\nmode = "malformed"\ntarget = 1\ncount = 20\n'
                     'step = 100\n[[fault]]\nkind = "badactor"\nmode = "spoof"\ntarget = 2\n'
@@ -475,7 +476,9 @@ def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
                     'target = 0\ncount = 1\nstep = 450\n')
     rc, s, err = spawn(tmp_path / "o", "--n", "5", "--steps", "600", "--seed", "2",
                        "--scenario", str(scen))
-    assert rc == 0, err
+    assert rc == 1 and "left the bus during the run" in err, err
+    assert s["end"]["ok"] is False and s["steps"] == 600
+    assert len(s["unexpected_exits"]) == 5
     reports = {r["mode"]: r for r in s["badactor"]}
     assert set(reports) == {"malformed", "spoof", "status"}
     m = s["messages"]

@@ -65,11 +65,12 @@ def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> 
         import time
 
         time.sleep(1.0)
-        procs.append(in_ns(a, "world", "--run", "ns", "--connect", ep, "--n", str(n),
-                           "--steps", str(steps), "--seed", "4", "--out", str(tmp_path),
-                           "--quiet"))
+        spec = tmp_path / "run-spec.json"  # one spec file, copied to every host
+        spec_for(n, steps, 4).save(spec)
+        procs.append(in_ns(a, "world", "--run", "ns", "--connect", ep, "--spec", str(spec),
+                           "--out", str(tmp_path), "--quiet"))
         procs.append(in_ns(b, "robots", "--run", "ns", "--connect", ep, "--ids",
-                           f"0-{n - 1}", "--seed", "4"))
+                           f"0-{n - 1}", "--spec", str(spec)))
         assert procs[1].wait(timeout=120) == 0
         assert procs[2].wait(timeout=30) == 0
     finally:
