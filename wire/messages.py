@@ -1,43 +1,53 @@
-"""The two messages of a tick, as msgpack maps, and their checked decoders.
+"""The messages of a tick as msgpack maps: one encode/decode pair each, strictly checked.
 
-inbox  (world -> robot i, one per tick): what robot i may know this tick.
-    {"schema": 2, "kind": "in", "to": i, "seq": n, "tick": k, "t": sim time s,
-     "heading": own compass heading rad,
-     "det": [[j, range m, bearing rad], ...],      # robots within sensor range
-     "bc":  [[j, broadcast], ...]}                 # broadcasts of exactly those robots
-outbox (robot i -> world, one per tick): the robot's command, broadcast and telemetry.
-    {"schema": 2, "kind": "out", "id": i, "seq": n, "tick": k, "cmd": [v, w],
-     "bc": broadcast, "tel": telemetry}
-broadcast: {"role": "leader"|"follower", "heading", "side": -1|0|1, "lh": float|None,
-            "lseq": leader stamp relayed (-1 none), "hops", "target": id|-1, "tdist", "prog",
-            "lx", "ly": relayed offset to the leader, compass frame, or None,
-            "formed": bool, tracking its slot closely (the leader: always),
-            "epoch": leadership epoch of the claim held or relayed (during an election,
-            cand >= 0, the epoch elected for), "lid": that leader's id
-            (-1 none), "cand", "crank": candidate supported in an election and its rank
-            (-1 both outside an election), "chain": formed robots of my wing from me
-            outwards, me included (0 if not formed), "wll", "wlr": the leader's left and
-            right wing lengths as relayed (-1 unknown)}
-(docs/protocol.md has every field).
+    outbox  robot i -> world, one per tick: command, broadcast, telemetry
+            `encode_outbox` / `read_outbox` (-> wire.types.Outbox)
+    inbox   world -> robot i, one per tick: detections and the neighbours' broadcasts
+            `encode_inbox` / `read_inbox` (-> Inbox)
+    world/tick  world -> recorder and observers: the ground truth of a tick, binary arrays
+            `encode_truth` / `read_truth` (-> Truth)
+(world/status is JSON: wire/status.py.) Every field, its bounds and unit are in the tables of
+wire/schema.py, which docs/protocol.md is generated from. `decode_outbox`, `decode_inbox` and
+`decode_truth` are the same decoders typed as plain dicts, for callers not yet on the
+TypedDicts.
 
 Decoding checks size, types, ranges and finite values and raises WireError; callers count
-and drop. Encoding is deterministic (same dict, same bytes).
+and drop. Encoding is deterministic (same dict, same bytes). The hot-path checks stay written
+out by hand (they run per robot per tick); tests/test_schema.py probes every bound of the
+tables against them.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 2  # 2: broadcast fields chain, wll, wlr and world/tick "absent" (session 3-4)
-MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all in range
-MAX_ROBOTS = 4096
-MAX_ID = 65535
-ROLES = ("leader", "follower")
-TEL_FIELDS = {"e", "gains", "fbest", "fmean"}
-LIMIT_ABS = 1e9  # any float beyond this is nonsense for this world
+from wire.schema import (
+    ANGLE_ABS,
+    BROADCAST,
+    INBOX,
+    LIMIT_ABS,
+    MAX_ID,
+    MAX_MESSAGE_BYTES,
+    MAX_ROBOTS,
+    MAX_TRUTH_BYTES,
+    OUT_ROW,
+    OUTBOX,
+    ROLES,
+    SCHEMA_VERSION,
+    SEQ_MAX,
+    TELEMETRY,
+    TRUTH,
+)
+from wire.types import Broadcast, Inbox, Outbox, Telemetry, Truth
+
+__all__ = ["ANGLE_ABS", "LIMIT_ABS", "MAX_ID", "MAX_MESSAGE_BYTES", "MAX_ROBOTS",
+           "MAX_TRUTH_BYTES", "ROLES", "SCHEMA_VERSION"]  # re-exported from wire.schema
+TEL_FIELDS = frozenset(f.name for f in TELEMETRY)
+_OUT_KEYS = frozenset({"schema", "kind", *(f.name for f in OUTBOX)})
+_IN_KEYS = frozenset({"schema", "kind", *(f.name for f in INBOX)})
 
 
 class WireError(ValueError):
@@ -98,33 +108,15 @@ def _floats(v: Any, name: str, n: int) -> list[float]:
     return [_float(x, name) for x in v]
 
 
-ANGLE_ABS = 4.0  # headings are wrapped to [-pi, pi); anything beyond +-4 rad is not one
-# Broadcast fields: (kind, lo, hi). Kinds: f float, of optional float, i int, b bool, r role.
+_BC_KIND = {"float": "f", "float|null": "of", "int": "i", "bool": "b", "str": "r"}
+# Broadcast fields: (kind, lo, hi), from schema.BROADCAST. Kinds: f float, of optional float,
+# i int, b bool, r role. A flat dict: check_broadcast runs once per broadcast received.
 BC_SPEC: dict[str, tuple[str, float, float]] = {
-    "role": ("r", 0, 0),
-    "heading": ("f", -ANGLE_ABS, ANGLE_ABS),
-    "side": ("i", -1, 1),
-    "lh": ("of", -ANGLE_ABS, ANGLE_ABS),
-    "lseq": ("i", -1, 2**62),
-    "hops": ("i", -1, MAX_ROBOTS),
-    "target": ("i", -1, MAX_ID),
-    "tdist": ("f", -1.0, LIMIT_ABS),
-    "prog": ("f", 0.0, LIMIT_ABS),
-    "formed": ("b", 0, 0),
-    "lx": ("of", -LIMIT_ABS, LIMIT_ABS),
-    "ly": ("of", -LIMIT_ABS, LIMIT_ABS),
-    "epoch": ("i", 0, 2**31),
-    "lid": ("i", -1, MAX_ID),
-    "cand": ("i", -1, MAX_ID),
-    "crank": ("i", -1, MAX_ROBOTS),
-    "chain": ("i", 0, MAX_ROBOTS),
-    "wll": ("i", -1, MAX_ROBOTS),
-    "wlr": ("i", -1, MAX_ROBOTS),
-}
+    f.name: (_BC_KIND[f.type], f.lo or 0, f.hi or 0) for f in BROADCAST}
 _BC_KEYS = frozenset(BC_SPEC)
 
 
-def check_broadcast(bc: Any) -> dict[str, Any]:
+def check_broadcast(bc: Any) -> Broadcast:
     """Validate a broadcast map in place (ints standing for floats become floats)."""
     if type(bc) is not dict or bc.keys() != _BC_KEYS:
         raise WireError("broadcast has the wrong fields")
@@ -151,10 +143,10 @@ def check_broadcast(bc: Any) -> dict[str, Any]:
         raise WireError("lid must be -1 exactly when lh is null")
     if (bc["cand"] == -1) != (bc["crank"] == -1):
         raise WireError("cand and crank must be -1 together")
-    return bc
+    return cast(Broadcast, bc)
 
 
-def _check_tel(tel: Any) -> dict[str, Any]:
+def _check_tel(tel: Any) -> Telemetry:
     if not isinstance(tel, dict) or set(tel) != TEL_FIELDS:
         raise WireError("telemetry has the wrong fields")
     return {
@@ -170,19 +162,28 @@ def outbox_message(out: dict[str, Any]) -> dict[str, Any]:
     return {"schema": SCHEMA_VERSION, "kind": "out", **out}
 
 
+def encode_outbox(out: Outbox) -> bytes:
+    """The bytes of a robot's outbox (the pair of `read_outbox`)."""
+    return encode({"schema": SCHEMA_VERSION, "kind": "out", **out})
+
+
 def decode_outbox(data: bytes, expect_id: int | None = None) -> dict[str, Any]:
+    """`read_outbox`, typed as a plain dict for the callers not yet on `Outbox`."""
+    return cast(dict[str, Any], read_outbox(data, expect_id))
+
+
+def read_outbox(data: bytes, expect_id: int | None = None) -> Outbox:
     """Decode and check a robot's outbox; `expect_id` rejects a message claiming another id."""
     msg = _unpack(data)
-    if msg.get("kind") != "out" or set(msg) != {"schema", "kind", "id", "seq", "tick", "cmd",
-                                                  "bc", "tel"}:
+    if msg.get("kind") != "out" or msg.keys() != _OUT_KEYS:
         raise WireError("not an outbox")
     rid = _int(msg["id"], "id", 0, MAX_ID)
     if expect_id is not None and rid != expect_id:
         raise WireError(f"outbox for id {rid} on the key of robot {expect_id}")
     return {
         "id": rid,
-        "seq": _int(msg["seq"], "seq", 0, 2**62),
-        "tick": _int(msg["tick"], "tick", 0, 2**62),
+        "seq": _int(msg["seq"], "seq", 0, SEQ_MAX),
+        "tick": _int(msg["tick"], "tick", 0, SEQ_MAX),
         "cmd": _floats(msg["cmd"], "cmd", 2),
         "bc": check_broadcast(msg["bc"]),
         "tel": _check_tel(msg["tel"]),
@@ -222,12 +223,17 @@ def encode_inbox(to: int, seq: int, tick: int, t: float, heading: float,
 
 def decode_inbox(data: bytes, expect_to: int | None = None,
                  check_content: bool = True) -> dict[str, Any]:
-    """Decode and check an inbox. check_content=False skips the per-detection and
-    per-broadcast checks: only for bytes the caller's own world just encoded (the in-process
-    engine), whose broadcasts `decode_outbox` already checked on their way in."""
+    """`read_inbox`, typed as a plain dict for the callers not yet on `Inbox`."""
+    return cast(dict[str, Any], read_inbox(data, expect_to, check_content))
+
+
+def read_inbox(data: bytes, expect_to: int | None = None, check_content: bool = True) -> Inbox:
+    """Decode and check an inbox (the pair of `encode_inbox`). check_content=False skips
+    the per-detection and per-broadcast checks: only for bytes the caller's own world just
+    encoded (the in-process engine), whose broadcasts `read_outbox` already checked on their
+    way in."""
     msg = _unpack(data)
-    if msg.get("kind") != "in" or set(msg) != {"schema", "kind", "to", "seq", "tick", "t",
-                                                 "heading", "det", "bc"}:
+    if msg.get("kind") != "in" or msg.keys() != _IN_KEYS:
         raise WireError("not an inbox")
     to = _int(msg["to"], "to", 0, MAX_ID)
     if expect_to is not None and to != expect_to:
@@ -251,8 +257,8 @@ def decode_inbox(data: bytes, expect_to: int | None = None,
         check_broadcast(e[1])
     return {
         "to": to,
-        "seq": _int(msg["seq"], "seq", 0, 2**62),
-        "tick": _int(msg["tick"], "tick", 0, 2**62),
+        "seq": _int(msg["seq"], "seq", 0, SEQ_MAX),
+        "tick": _int(msg["tick"], "tick", 0, SEQ_MAX),
         "t": _float(msg["t"], "t", 0.0),
         "heading": _float(msg["heading"], "heading", -ANGLE_ABS, ANGLE_ABS),
         "det": det,
@@ -260,12 +266,9 @@ def decode_inbox(data: bytes, expect_to: int | None = None,
     }
 
 
-TRUTH_FIELDS = {"schema", "kind", "tick", "t", "poses", "alive", "outs", "det", "det_n",
-                "msgs", "wall_s", "absent"}
+TRUTH_FIELDS = frozenset({"schema", "kind", *(f.name for f in TRUTH)})
 TRUTH_COUNTERS = ("sent", "delivered", "late", "invalid", "missed")  # world.node.Counters
-OUT_ROW_FIELDS = ("id", "leader", "side", "target", "v", "w", "kxp", "kxi", "kxd", "kyp",
-                  "kyi", "kyd", "ktp", "kti", "ktd", "fbest", "fmean", "epoch")
-MAX_TRUTH_BYTES = 1 << 20  # the zenoh link limit (a tick of N = 1000 is ~0.2 MB)
+OUT_ROW_FIELDS = tuple(f.name for f in OUT_ROW)
 
 
 def outbox_rows(outs: dict[int, dict[str, Any]]) -> Any:
@@ -301,7 +304,15 @@ def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
                    "msgs": msgs, "wall_s": wall_s, "absent": sorted(absent or [])})
 
 
+encode_truth = truth_message  # the pair of read_truth
+
+
 def decode_truth(data: bytes, n: int) -> dict[str, Any]:
+    """`read_truth`, typed as a plain dict for the callers not yet on `Truth`."""
+    return cast(dict[str, Any], read_truth(data, n))
+
+
+def read_truth(data: bytes, n: int) -> Truth:
     """Decode and check a world/tick message of a run of n robots: shapes, ids in range,
     finite poses; `det` comes back as one id list per robot."""
     msg = _unpack(data, MAX_TRUTH_BYTES, max_bin_len=MAX_TRUTH_BYTES)
@@ -341,13 +352,13 @@ def decode_truth(data: bytes, n: int) -> dict[str, Any]:
     present[absent] = False
     flat, ends = ids.tolist(), np.cumsum(counts).tolist()
     return {
-        "tick": _int(msg["tick"], "tick", 0, 2**62),
+        "tick": _int(msg["tick"], "tick", 0, SEQ_MAX),
         "t": _float(msg["t"], "t", 0.0),
         "poses": poses,
         "alive": alive,
         "present": present,
         "rows": rows,
         "det": [flat[b - c:b] for b, c in zip(ends, counts.tolist(), strict=True)],
-        "msgs": [_int(c, "counter", 0, 2**62) for c in msgs],
+        "msgs": [_int(c, "counter", 0, SEQ_MAX) for c in msgs],
         "wall_s": _float(msg["wall_s"], "wall_s", 0.0),
     }

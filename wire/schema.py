@@ -1,0 +1,281 @@
+"""The field tables of every message on the bus: the one description of the wire format.
+
+Each message is a tuple of `Field`s (name, type, bounds or choices, unit, meaning, the paper's
+quantity). From these tables come the broadcast checks (`wire.messages.BC_SPEC`), the field
+sets the decoders demand, the status decoder (`wire.status`) and the field section of
+docs/protocol.md (`python3 -m wire.schema --write-docs`; `--check-docs` fails when the file
+differs). tests/test_schema.py checks that the TypedDicts of `wire.types`, the hand-written
+hot-path decoders of `wire.messages` and these tables agree, bound by bound.
+
+Equation numbers are those of /work/shared/paper.tex in order of appearance: (1) the unicycle
+model, (2) range and bearing to a neighbour, (5) the tracking errors in the follower's frame,
+(10) the PID gain vector K_gamma.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+SCHEMA_VERSION = 2  # 2: broadcast fields chain, wll, wlr and world/tick "absent" (session 3-4)
+MAX_MESSAGE_BYTES = 256 * 1024  # ~40x the largest honest inbox at N = 101 all in range
+MAX_TRUTH_BYTES = 1 << 20  # the zenoh link limit (a tick of N = 1000 is ~0.2 MB)
+MAX_STATUS_BYTES = MAX_MESSAGE_BYTES  # an arrive fault's detail lists a pose per robot
+MAX_ROBOTS = 4096
+MAX_ID = 65535
+SEQ_MAX = 2**62  # sequence numbers and ticks: never reached, but bounded
+EPOCH_MAX = 2**31  # leadership epochs saturate here (agents/election.py)
+LIMIT_ABS = 1e9  # any float beyond this is nonsense for this world
+ANGLE_ABS = 4.0  # headings are wrapped to [-pi, pi); anything beyond +-4 rad is not one
+MAX_REASON_CHARS = 1000  # a failed status's reason: one line
+ROLES = ("leader", "follower")
+STATUS_EVENTS = ("ready", "progress", "fault", "done", "failed")
+# world.faults event kinds: a fault kind of model.faultplan.KINDS, or the end of one
+FAULT_EVENT_KINDS = ("crash", "pause", "resume", "restart", "drop", "drop_end", "latency",
+                     "latency_end", "partition", "heal", "noise", "noise_end", "arrive",
+                     "badactor")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a message.
+
+    type: int, float, float|null, bool, str, list[float], list[int], object (a JSON map),
+    list (of the entries a docs line describes) or bytes (a binary array). Numbers lie in
+    [lo, hi] (for list[int], each element); `length` is the exact length of a list[float],
+    `max_len` the largest length of a str or list[int]; `choices` lists a str's values."""
+
+    name: str
+    type: str
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+    meaning: str = ""
+    paper: str = ""
+    choices: tuple[str, ...] = ()
+    length: int | None = None
+    max_len: int | None = None
+
+
+F = Field
+BROADCAST: tuple[Field, ...] = (
+    F("role", "str", choices=ROLES, meaning="the role this robot claims"),
+    F("heading", "float", -ANGLE_ABS, ANGLE_ABS, "rad", "own compass heading", "alpha_i, (1)"),
+    F("side", "int", -1, 1, "", "wing: +1 left, -1 right, 0 none"),
+    F("lh", "float|null", -ANGLE_ABS, ANGLE_ABS, "rad",
+      "relayed leader heading (null: none heard)", "theta_l, (3)"),
+    F("lseq", "int", -1, SEQ_MAX, "",
+      "the leader's sequence number as relayed: freshness; -1 exactly when lh is null"),
+    F("hops", "int", -1, MAX_ROBOTS, "", "relay hops from the leader"),
+    F("target", "int", -1, MAX_ID, "", "id of the robot followed, -1 none"),
+    F("tdist", "float", -1.0, LIMIT_ABS, "m", "range to the target, -1 none", "l_ij, (2)"),
+    F("prog", "float", 0.0, LIMIT_ABS, "m", "relayed route progress"),
+    F("formed", "bool", meaning="tracking its slot closely (the leader: always)"),
+    F("lx", "float|null", -LIMIT_ABS, LIMIT_ABS, "m",
+      "relayed offset to the leader, compass frame, x; null with lh"),
+    F("ly", "float|null", -LIMIT_ABS, LIMIT_ABS, "m", "the same, y; null with lh"),
+    F("epoch", "int", 0, EPOCH_MAX, "",
+      "leadership epoch of the claim held or relayed (in an election: the epoch elected for)"),
+    F("lid", "int", -1, MAX_ID, "", "id of that leader, -1 exactly when lh is null"),
+    F("cand", "int", -1, MAX_ID, "",
+      "candidate supported in a leader election, -1 outside one (docs/faults.md)"),
+    F("crank", "int", -1, MAX_ROBOTS, "", "that candidate's rank, -1 exactly with cand"),
+    F("chain", "int", 0, MAX_ROBOTS, "",
+      "formed robots of my wing from me outwards, me included (0 if not formed; leader 0)"),
+    F("wll", "int", -1, MAX_ROBOTS, "",
+      "the leader's left wing length as relayed with lh, -1 unknown (docs/method.md)"),
+    F("wlr", "int", -1, MAX_ROBOTS, "", "the same, right wing"),
+)
+TELEMETRY: tuple[Field, ...] = (
+    F("e", "list[float]|null", -LIMIT_ABS, LIMIT_ABS, "m, m, rad",
+      "own tracking error (null: not tracking)", "e_x, e_y, e_theta, (5)", length=3),
+    F("gains", "list[float]|null", -LIMIT_ABS, LIMIT_ABS, "",
+      "PID gains kxp kxi kxd kyp kyi kyd ktp kti ktd (null: not tracking)",
+      "K_gamma, (10)", length=9),
+    F("fbest", "float|null", -LIMIT_ABS, LIMIT_ABS, "", "best fitness of the BSO tuner",
+      "BSO-OS fitness"),
+    F("fmean", "float|null", -LIMIT_ABS, LIMIT_ABS, "", "mean fitness of its population",
+      "BSO-OS fitness"),
+)
+OUTBOX: tuple[Field, ...] = (
+    F("id", "int", 0, MAX_ID, "", "sender; must match the id in the key"),
+    F("seq", "int", 0, SEQ_MAX, "", "per-sender sequence number"),
+    F("tick", "int", 0, SEQ_MAX, "", "the tick answered"),
+    F("cmd", "list[float]", -LIMIT_ABS, LIMIT_ABS, "m/s, rad/s", "command [v, w]",
+      "v, omega, (1)", length=2),
+    F("bc", "broadcast", meaning="what the robot's neighbours receive next tick (below)"),
+    F("tel", "telemetry", meaning="for the world's log only, never forwarded (below)"),
+)
+DETECTION: tuple[Field, ...] = (
+    F("j", "int", 0, MAX_ID, "", "id of a robot within sensor range"),
+    F("range", "float", 0.0, LIMIT_ABS, "m", "range to it (optionally noisy)", "l_ij, (2)"),
+    F("bearing", "float", -ANGLE_ABS, ANGLE_ABS, "rad", "bearing to it, own frame",
+      "phi_ij, (2)"),
+)
+INBOX: tuple[Field, ...] = (
+    F("to", "int", 0, MAX_ID, "", "recipient; must be the subscriber"),
+    F("seq", "int", 0, SEQ_MAX, "", "per-sender sequence number"),
+    F("tick", "int", 0, SEQ_MAX, "", "the tick"),
+    F("t", "float", 0.0, LIMIT_ABS, "s", "simulated time"),
+    F("heading", "float", -ANGLE_ABS, ANGLE_ABS, "rad", "own compass heading", "alpha_i, (1)"),
+    F("det", "list", meaning="[j, range, bearing] of exactly the robots within sensor range",
+      max_len=MAX_ROBOTS),
+    F("bc", "list", meaning="[j, broadcast]: the last broadcasts of exactly those robots "
+      "(sent the tick before)", max_len=MAX_ROBOTS),
+)
+TRUTH: tuple[Field, ...] = (
+    F("tick", "int", 0, SEQ_MAX, "", "the tick"),
+    F("t", "float", 0.0, LIMIT_ABS, "s", "simulated time"),
+    F("poses", "bytes", unit="m, m, rad",
+      meaning="float64 N x 3: x, y, theta of every body before the tick's move",
+      paper="x_i, y_i, alpha_i, (1)"),
+    F("alive", "list[int]", 0, MAX_ROBOTS - 1, "", "ids the world served this tick",
+      max_len=MAX_ROBOTS),
+    F("outs", "bytes", meaning="float64, one row of the outbox columns (below) per outbox "
+      "integrated, sorted by id; NaN for none"),
+    F("det", "bytes", meaning="int32: per robot the ids whose broadcast its inbox carried "
+      "(after drops, delays and partitions), robot after robot"),
+    F("det_n", "bytes", meaning="int32 N: how many ids of det each robot got"),
+    F("msgs", "list[int]", 0, SEQ_MAX, "", "the world's cumulative counters sent, delivered, "
+      "late, invalid, missed", length=5),
+    F("wall_s", "float", 0.0, LIMIT_ABS, "s", "wall-clock seconds since the first tick"),
+    F("absent", "list[int]", 0, MAX_ROBOTS - 1, "", "ids of bodies not in the world (crashed "
+      "with remove, or not arrived yet: docs/faults.md)", max_len=MAX_ROBOTS),
+)
+OUT_ROW: tuple[Field, ...] = (
+    F("id", "float", 0, MAX_ID, "", "robot id"),
+    F("leader", "float", 0, 1, "", "1 if its broadcast claims the lead"),
+    F("side", "float", -1, 1, "", "its wing"),
+    F("target", "float", -1, MAX_ID, "", "id followed, -1 none"),
+    F("v", "float", unit="m/s", meaning="forward speed commanded", paper="v, (1)"),
+    F("w", "float", unit="rad/s", meaning="turn rate commanded", paper="omega, (1)"),
+    *(F(f"k{a}{b}", "float", meaning=f"PID gain {b} of the {a} error (NaN: none)",
+        paper="K_gamma, (10)") for a in ("x", "y", "t") for b in ("p", "i", "d")),
+    F("fbest", "float", meaning="BSO best fitness (NaN: none)"),
+    F("fmean", "float", meaning="BSO mean fitness (NaN: none)"),
+    F("epoch", "float", 0, EPOCH_MAX, "", "leadership epoch (an integer)"),
+)
+STATUS: dict[str, tuple[Field, ...]] = {
+    "ready": (F("ready_s", "float", 0.0, LIMIT_ABS, "s",
+                "from the world's start until every robot (and the recorder) was up"),),
+    "progress": (
+        F("step", "int", 0, SEQ_MAX, "", "ticks done"),
+        F("steps", "int", 0, SEQ_MAX, "", "ticks of the run"),
+        F("sim_time_s", "float", 0.0, LIMIT_ABS, "s", "simulated time"),
+        F("mean_error_m", "float|null", 0.0, LIMIT_ABS, "m",
+          "mean formation error of the tick (null: none yet)"),
+        F("ticks_per_s", "float", 0.0, LIMIT_ABS, "1/s", "ticks per wall-clock second"),
+    ),
+    "fault": (
+        F("step", "int", 0, SEQ_MAX, "", "tick at which the fault fired"),
+        F("t_s", "float", 0.0, LIMIT_ABS, "s", "its simulated time"),
+        F("kind", "str", choices=FAULT_EVENT_KINDS, meaning="fault event kind (docs/faults.md)"),
+        F("ids", "list[int]", 0, MAX_ID, "", "robots it affects", max_len=MAX_ROBOTS),
+        F("detail", "object", meaning="kind-specific detail (world/faults.py), JSON map"),
+        F("fault", "int", 0, EPOCH_MAX, "", "index of the fault in the plan"),
+    ),
+    "done": (
+        F("steps", "int", 0, SEQ_MAX, "", "ticks done"),
+        F("interrupted", "bool", meaning="stopped before the last tick"),
+    ),
+    "failed": (
+        F("reason", "str", meaning="one line", max_len=MAX_REASON_CHARS),
+        F("missing", "list[int]", 0, MAX_ID, "", "robots not up", max_len=MAX_ROBOTS),
+    ),
+}
+del F
+
+# -- the docs section ------------------------------------------------------------------------
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "protocol.md"
+BEGIN = "<!-- BEGIN wire.schema: generated by `python3 -m wire.schema --write-docs` -->"
+END = "<!-- END wire.schema -->"
+_SECTIONS: tuple[tuple[str, tuple[Field, ...]], ...] = (
+    ("outbox (robot i -> world, one per tick; key bso/R/robot/i/out)", OUTBOX),
+    ("broadcast (the outbox's `bc`)", BROADCAST),
+    ("telemetry (the outbox's `tel`)", TELEMETRY),
+    ("inbox (world -> robot i, one per tick; key bso/R/robot/i/in)", INBOX),
+    ("a detection (an entry of the inbox's `det`)", DETECTION),
+    ("world/tick (world -> recorder and observers, one per tick)", TRUTH),
+    ("an outbox row (a row of world/tick's `outs`)", OUT_ROW),
+)
+
+
+def _num(x: float) -> str:
+    if x == SEQ_MAX:
+        return "2^62"
+    if x == EPOCH_MAX:
+        return "2^31"
+    if abs(x) == LIMIT_ABS:
+        return ("-" if x < 0 else "") + "1e9"
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
+def describe_bounds(f: Field) -> str:
+    """The docs' "values" cell: range, choices and lengths."""
+    parts = []
+    if f.choices:
+        parts.append(" / ".join(f"`{c}`" for c in f.choices))
+    if f.lo is not None and f.hi is not None:
+        parts.append(f"[{_num(f.lo)}, {_num(f.hi)}]")
+    if f.length is not None:
+        parts.append(f"length {f.length}")
+    if f.max_len is not None:
+        parts.append(f"at most {f.max_len}")
+    return "; ".join(parts)
+
+
+def render_table(fields: tuple[Field, ...]) -> list[str]:
+    """One markdown table of a message's fields."""
+    rows = ["| field | type | values | unit | meaning | paper |", "|---|---|---|---|---|---|"]
+    for f in fields:
+        cells = (f"`{f.name}`", f.type.replace("|", " or "), describe_bounds(f), f.unit,
+                 f.meaning, f.paper)
+        rows.append("| " + " | ".join(cells) + " |")
+    return rows
+
+
+def render_docs() -> str:
+    """The generated section of docs/protocol.md, markers included."""
+    out = [BEGIN, "", f"Schema version {SCHEMA_VERSION}. Every msgpack message also carries "
+           "`schema` and `kind` (`out`, `in`, `tick`); `null` is msgpack nil.", ""]
+    for title, fields in _SECTIONS:
+        out += [f"**{title}**", "", *render_table(fields), ""]
+    out += ["**world/status** (world -> launcher, robots, recorder; JSON, one map with "
+            f"`event` in {', '.join(f'`{e}`' for e in STATUS_EVENTS)} and exactly the fields "
+            f"of its event; at most {MAX_STATUS_BYTES // 1024} KiB; `wire.status`)", ""]
+    for event, fields in STATUS.items():
+        out += [f"`{event}`:", "", *render_table(fields), ""]
+    return "\n".join([*out, END])
+
+
+def spliced(text: str) -> str:
+    """`text` (docs/protocol.md) with its generated section replaced by `render_docs()`."""
+    head, sep, rest = text.partition(BEGIN)
+    _, sep2, tail = rest.partition(END)
+    if not sep or not sep2:
+        raise ValueError(f"{DOCS.name} lacks the markers {BEGIN!r} ... {END!r}")
+    return head + render_docs() + tail
+
+
+def main(argv: list[str] | None = None) -> int:
+    """`--write-docs` rewrites the section; `--check-docs` returns 1 if it is stale."""
+    p = argparse.ArgumentParser(prog="python3 -m wire.schema", description=__doc__)
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--write-docs", action="store_true")
+    g.add_argument("--check-docs", action="store_true")
+    args = p.parse_args(argv)
+    text = DOCS.read_text()
+    new = spliced(text)
+    if args.write_docs:
+        DOCS.write_text(new)
+        return 0
+    if new != text:
+        print(f"{DOCS} is stale: run python3 -m wire.schema --write-docs", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
