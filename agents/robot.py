@@ -3,7 +3,9 @@
 `Robot.step(inbox) -> outbox` is everything a robot decides. It reads only its inbox: its own
 compass heading, its detections (id, range, bearing) and the broadcasts of the robots it
 senses; no world coordinates, no other robot's velocity. The in-process engine and the robot
-process (agents.node) run this same object.
+process (agents.node) run this same object. What produces the command each tick (leading,
+tracking a slot, circling back to it, heading for the join point, holding) is the robot's
+mode, an explicit state machine in agents.modes.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import numpy as np
 from agents import avoidance, election, formation
 from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
+from agents.modes import CIRCLING, ON_SLOT, Mode, ModeEvent, initial_mode, next_mode
 from agents.pid import IncrementalPid
 from agents.route import LEADER_SPEED_MPS, RouteFollower, point_at, route_length, straight_route
 from agents.tuner import OnlineTuner, TrackState, TunerConfig
@@ -131,7 +134,7 @@ class Robot:
     def __init__(self, robot_id: int, cfg: RobotConfig, seed: int, leader: bool) -> None:
         self.id = robot_id
         self.cfg = cfg
-        self.leader = leader
+        self.mode = initial_mode(leader)  # what produces my command (agents.modes)
         self.rng = robot_rng(seed, robot_id)
         self.seq = 0
         self.side = NO_SIDE
@@ -155,9 +158,8 @@ class Robot:
         self.dr_progress_m = 0.0  # the leader's progress as predicted while cut off
         self.last_heading: float | None = None
         self.last_error: tuple[float, float, float] | None = None
-        self.reapproach = False
-        self.reapproach_arrived = False
-        self.formed = False
+        self.formed = False  # in formation (hysteresis on the error); not a mode: kept while
+        # circling back, and broadcast
         self.formed_tick = -(10**9)  # last tick I was in formation
         self.still_ticks = 0
         self.noise_var = 0.0  # estimated variance of a slot-error measurement (m^2, per axis)
@@ -167,6 +169,15 @@ class Robot:
         self.bc_heard: dict[int, tuple[int, dict[str, Any]]] = {}  # id -> (tick, last bc)
         self.chain = 0  # formed robots of my wing from me outwards (0: not formed)
         self.wings = (-1, -1)  # (left, right) wing lengths, counted by the leader, relayed
+
+    @property
+    def leader(self) -> bool:
+        """I lead (mode LEADING): the route gives my command, I broadcast role "leader"."""
+        return self.mode is Mode.LEADING
+
+    def _event(self, event: ModeEvent) -> None:
+        """Feed the mode machine; an illegal event raises (agents.modes.IllegalTransition)."""
+        self.mode = next_mode(self.mode, event)
 
     # -- the step ---------------------------------------------------------------------------
     def step(self, inbox: dict[str, Any]) -> dict[str, Any]:
@@ -242,15 +253,15 @@ class Robot:
 
     def _take_lead(self) -> None:
         """Elected: continue the route from the swarm's progress, from where I am."""
-        self.leader = True
+        self._event(ModeEvent.ELECTED)
         self.side, self.target, self.target_dist = NO_SIDE, None, math.inf
-        self.formed, self.reapproach = False, False
+        self.formed = False
         self.route.resume_at(self.progress_m)
         self.events.append(f"leader epoch {self.view.epoch}")
 
     def _step_down(self) -> None:
         """A better live claim reached me: follow it, choosing my side afresh."""
-        self.leader = False
+        self._event(ModeEvent.STEPPED_DOWN)
         self.side = NO_SIDE
         self.leader_heading = None
         self.last_error = None
@@ -348,6 +359,7 @@ class Robot:
             if lost and seen and (self.view.electing or self.view.rank < election.NO_RANK // 2):
                 # nobody to follow, no leader, and I was in formation or an election runs:
                 # hold still until a leader is elected
+                self._event(ModeEvent.HOLD)
                 self.last_error, self.formed = None, False
                 return (0.0, 0.0)
             return self._untracked(lh, heading, seen)  # a straggler: head back, dead-reckoned
@@ -367,19 +379,20 @@ class Robot:
             return self._untracked(None, heading)
         dtheta = 0.0 if self.last_heading is None else wrap_scalar(heading - self.last_heading)
         e_raw = e
-        if new_target or self.last_error is None:
-            self.reapproach = self.reapproach_arrived = False
+        if new_target or self.mode not in ON_SLOT:
+            self._event(ModeEvent.NEW_SLOT)
             self.formed = False
             self.pid.reset_history(e)
             self.vel_est.reset()
             if self.tuner is not None:
                 self.tuner.restart()
         elif self.cfg.error_filter < 1.0:
+            assert self.last_error is not None  # on a slot since last tick: its error is known
             e = self._filtered(e, self.last_error, dtheta)
         # the velocity estimator sees the raw measurement (fed the filtered one, the two fed
         # back on each other and the formation drifted)
         self.vel_est.update(e_raw, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
-        if self._needs_reapproach(e):
+        if self._slot_unreachable(e):
             return self._reapproach(e)
         gains = self.fixed
         if self.tuner is not None:
@@ -424,23 +437,22 @@ class Robot:
         tolerance): the swarm stands still."""
         return self.progress_m >= self.route_len_m - ROUTE_END_M
 
-    def _needs_reapproach(self, e: tuple[float, float, float]) -> bool:
+    def _slot_unreachable(self, e: tuple[float, float, float]) -> bool:
         """Past a slot that stands still, or beside it: the PID (v >= 0) could never get
-        to it."""
+        to it. Feeds SLOT_UNREACHABLE when tracking; True while circling back."""
         slow = (self.vel_est.samples >= VEL_WARMUP_SAMPLES
                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
         # past the slot, or off it to one side (a unicycle cannot move sideways; the PID
         # then asks for no speed): either way a still slot is never reached by tracking
         off_slot = e[0] < -REAPPROACH_AHEAD_M or (not self.formed and abs(e[1]) > FORMED_IN_M)
         self.still_ticks = self.still_ticks + 1 if slow and off_slot else 0
-        if not self.reapproach and self.still_ticks >= STILL_TICKS:
-            self.reapproach = True
-        if not self.reapproach and not self.formed and off_slot and self.route_over():
-            # the route is over, so every slot stands still: a joiner whose new slot lies
-            # behind or beside it goes round at once (waiting 4 s to see the slot is still
-            # made each join at N = 51 that much slower)
-            self.reapproach = True
-        return self.reapproach
+        # the route is over, so every slot stands still: a joiner whose new slot lies
+        # behind or beside it goes round at once (waiting 4 s to see the slot is still
+        # made each join at N = 51 that much slower)
+        joiner = not self.formed and off_slot and self.route_over()
+        if self.mode is Mode.TRACKING and (self.still_ticks >= STILL_TICKS or joiner):
+            self._event(ModeEvent.SLOT_UNREACHABLE)
+        return self.mode in CIRCLING
 
     def _reapproach(self, e: tuple[float, float, float]) -> tuple[float, float]:
         """Go-to-point to REAPPROACH_BACK_M behind the slot; then the PID takes over again."""
@@ -451,17 +463,17 @@ class Robot:
         if e[0] > REAPPROACH_AHEAD_M and abs(e[2]) < REAPPROACH_ALIGNED_RAD:
             # the slot is ahead and I face its way (it moved off, or I got behind it): the
             # PID can track it forward again
-            self.reapproach = self.reapproach_arrived = False
+            self._event(ModeEvent.SLOT_AHEAD)
             self.pid.reset_history(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
-        if dist < REAPPROACH_DONE_M or (self.reapproach_arrived and dist < REAPPROACH_NEAR_M):
+        if dist < REAPPROACH_DONE_M or (self.mode is Mode.ALIGNING and dist < REAPPROACH_NEAR_M):
             # behind the slot: turn on the spot to the slot's heading, then hand back to the
             # PID (arriving the wrong way round, it would be past the slot again at once)
-            self.reapproach_arrived = True
+            self._event(ModeEvent.ARRIVED)
             if abs(e[2]) > REAPPROACH_ALIGNED_RAD:
                 return (0.0, math.copysign(min(self.cfg.w_max_rps, HEADING_GAIN * abs(e[2])),
                                            e[2]))
-            self.reapproach = self.reapproach_arrived = False
+            self._event(ModeEvent.ALIGNED)
             self.pid.reset_history(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         err = math.atan2(py, px)
@@ -476,6 +488,7 @@ class Robot:
         wing (just beyond and outside its farthest formed robot I sense), from the relayed
         or, when cut off, dead-reckoned offset to the leader. No wing or never heard of a
         leader: wait where I am."""
+        self._event(ModeEvent.NO_SLOT)
         self.last_error = None
         self.formed = False
         if leader_heading is None or self.side == NO_SIDE or self.leader_offset is None:
