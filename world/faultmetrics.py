@@ -206,6 +206,7 @@ def report(runner: Any, trace: LeaderTrace, log: Any, poses: np.ndarray, present
            dt_s: float) -> dict[str, Any]:
     """The fault sections of summary.json (docs/faults.md), the same for both engines."""
     formed = first_formed(log.mean_err)
+    states = {i: str(st) for i, st in runner.state.items()}  # world.faults.RobotState names
     after = [x for x in trace.min_sep[formed:] if math.isfinite(x)] if formed is not None else []
     return {
         "fault_plan": runner.plan.describe(),
@@ -215,8 +216,8 @@ def report(runner: Any, trace: LeaderTrace, log: Any, poses: np.ndarray, present
         "first_formed_step": formed,
         "min_separation_after_formed_m": min(after) if after else None,
         "links": None if runner.links is None else dict(runner.links.counters),
-        "robot_states": {str(i): st for i, st in runner.state.items()},
-        "bodies": bodies(poses, present, runner.state, trace.range_m),
+        "robot_states": {str(i): st for i, st in states.items()},
+        "bodies": bodies(poses, present, states, trace.range_m),
     }
 
 

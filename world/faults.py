@@ -15,14 +15,22 @@ delivery tick loses it when i and j are in different groups. The draws for tick 
 (N, N) matrix per active fault and tick, so a fate is a function of (seed, plan, s, j, i)
 only, however an engine iterates. Detections are physics, not messages: faults never hide a
 body from a sensor (only `remove` does).
+
+A robot's fault state is a small state machine (`RobotState`, `next_state`): it starts
+RUNNING, or ABSENT if it arrives later; CRASH takes a running or paused robot to CRASHED,
+PAUSE a running one to PAUSED, RESUME a paused one back, RESTART a crashed one (its body not
+removed) back to RUNNING, ARRIVE an absent one to RUNNING. Any other event raises and
+changes nothing; the runner skips (and logs as skipped) the robots a fault cannot apply to.
+The runner changes the world only through the `FaultWorld` methods (set_present,
+set_sensor_noise, install_links, place), never by writing its attributes.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import enum
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -68,6 +76,7 @@ from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for 
     parse_kill,
     plan_from_options,
 )
+from world.sensing import SensorConfig
 
 
 # -- deliveries ------------------------------------------------------------------------------
@@ -173,6 +182,81 @@ def delivery_fate(plan: FaultPlan, n: int, seed: int, s: int, j: int, i: int) ->
     return None if dropped[j, i] else int(delay[j, i])
 
 
+# -- a robot's fault state -------------------------------------------------------------------
+class RobotState(enum.StrEnum):
+    """Whether a robot is served this tick (RUNNING) and, if not, why; the value is the name
+    summary.json `robot_states` and `bodies` record."""
+
+    RUNNING = "running"
+    PAUSED = "paused"  # stopped (SIGSTOP), to be resumed
+    CRASHED = "crashed"  # killed; its body stays unless removed; a restart brings it back
+    ABSENT = "absent"  # not arrived yet (or its arrival found no room): no body
+
+
+class StateEvent(enum.Enum):
+    CRASH = "crash"
+    PAUSE = "pause"
+    RESUME = "resume"
+    RESTART = "restart"
+    ARRIVE = "arrive"
+
+
+STATE_TRANSITIONS: dict[tuple[RobotState, StateEvent], RobotState] = {
+    (RobotState.RUNNING, StateEvent.CRASH): RobotState.CRASHED,
+    (RobotState.PAUSED, StateEvent.CRASH): RobotState.CRASHED,
+    (RobotState.RUNNING, StateEvent.PAUSE): RobotState.PAUSED,
+    (RobotState.PAUSED, StateEvent.RESUME): RobotState.RUNNING,
+    (RobotState.CRASHED, StateEvent.RESTART): RobotState.RUNNING,
+    (RobotState.ABSENT, StateEvent.ARRIVE): RobotState.RUNNING,
+}
+
+
+class IllegalStateTransitionError(ValueError):
+    """A fault event that cannot apply to a robot in its state (the runner checks first)."""
+
+
+def can_apply(state: RobotState, event: StateEvent) -> bool:
+    return (state, event) in STATE_TRANSITIONS
+
+
+def next_state(state: RobotState, event: StateEvent) -> RobotState:
+    """The state after `event`; raises IllegalStateTransitionError if the table forbids it."""
+    try:
+        return STATE_TRANSITIONS[(state, event)]
+    except KeyError:
+        raise IllegalStateTransitionError(
+            f"{event.value} cannot apply to a robot that is {state.value}") from None
+
+
+class _WorldConfigView(Protocol):
+    @property
+    def dt_s(self) -> float: ...
+    @property
+    def sensor(self) -> SensorConfig: ...
+
+
+class FaultWorld(Protocol):
+    """What the runner needs of a world (world.world.World): reads, and four writes."""
+
+    @property
+    def ids(self) -> list[int]: ...
+    @property
+    def cfg(self) -> _WorldConfigView: ...
+    @property
+    def tick(self) -> int: ...
+    @property
+    def poses(self) -> np.ndarray: ...
+    @property
+    def present(self) -> np.ndarray: ...
+    @property
+    def broadcasts(self) -> dict[int, dict[str, Any]]: ...
+
+    def set_present(self, i: int, present: bool) -> None: ...
+    def set_sensor_noise(self, range_m: float, bearing_rad: float) -> None: ...
+    def install_links(self, links: LinkModel) -> None: ...
+    def place(self, i: int, x: float, y: float, theta: float) -> None: ...
+
+
 # -- applying a plan -------------------------------------------------------------------------
 @dataclass
 class _Action:
@@ -203,28 +287,36 @@ class FaultRunner:
     crashed, installs the LinkModel and noise in the world, and logs every fault applied as
     an event {step, t_s, kind, ids, detail, fault} (summary.json `events`)."""
 
-    def __init__(self, plan: FaultPlan, world: Any, seed: int, leader_id: int = 0) -> None:
+    def __init__(self, plan: FaultPlan, world: FaultWorld, seed: int,
+                 leader_id: int = 0) -> None:
         self.plan = plan
         self.world = world
         self.seed = seed
         self.leader_id = leader_id
-        self.state = dict.fromkeys(world.ids, "running")  # running | paused | crashed | absent
+        self.state = dict.fromkeys(world.ids, RobotState.RUNNING)
         for i in plan.late_ids():
-            self.state[i] = "absent"
-            world.present[i] = False
-        self.removed: set[int] = set()
+            self.state[i] = RobotState.ABSENT
+            world.set_present(i, False)
+        self.removed: set[int] = set()  # crashed with the body taken out: never restarted
         self.base_sensor = world.cfg.sensor
         self.events: list[dict[str, Any]] = []
         self.todo = _actions(plan)
         self._paused: dict[int, list[int]] = {}  # pause fault index -> the robots it stopped
-        self.links = None
+        self.links: LinkModel | None = None
         if plan.has("drop", "latency", "partition"):
             self.links = LinkModel(plan, len(world.ids), seed)
-            world.links = self.links
+            world.install_links(self.links)
 
     @property
     def stepped(self) -> list[int]:
-        return [i for i, s in self.state.items() if s == "running"]
+        return [i for i, s in self.state.items() if s is RobotState.RUNNING]
+
+    def _move(self, ids: list[int], event: StateEvent) -> list[int]:
+        """Feed `event` to each robot it can apply to; return those (the rest are skipped)."""
+        moved = [i for i in ids if can_apply(self.state[i], event)]
+        for i in moved:
+            self.state[i] = next_state(self.state[i], event)
+        return moved
 
     def groups_at(self, k: int) -> np.ndarray | None:
         return None if self.links is None else self.links.groups_at(k)
@@ -253,31 +345,23 @@ class FaultRunner:
         detail: dict[str, Any] = {}
         if isinstance(f, Crash):
             want = self._resolve(f.ids)
-            ids = [i for i in want if self.state[i] not in ("crashed", "absent")]
-            for i in ids:
-                self.state[i] = "crashed"
+            ids = self._move(want, StateEvent.CRASH)
             if f.remove:
                 for i in ids:
-                    self.world.present[i] = False
+                    self.world.set_present(i, False)
                     self.removed.add(i)
             detail = {"remove": f.remove, "leader": f.ids == LEADER}
             if len(ids) < len(want) or not want:
                 detail["skipped"] = ("no robot claims to lead" if not want
                                      else "already crashed or not arrived")
         elif isinstance(f, Pause) and kind == "pause":
-            ids = [i for i in self._resolve(f.ids) if self.state[i] == "running"]
-            for i in ids:
-                self.state[i] = "paused"
+            ids = self._move(self._resolve(f.ids), StateEvent.PAUSE)
             detail = {"until": f.until, "leader": f.ids == LEADER}
             self._paused[a.index] = ids
         elif isinstance(f, Pause):  # resume the robots this pause stopped, if not crashed
-            ids = [i for i in self._paused.get(a.index, []) if self.state[i] == "paused"]
-            for i in ids:
-                self.state[i] = "running"
+            ids = self._move(self._paused.get(a.index, []), StateEvent.RESUME)
         elif isinstance(f, Restart):
-            ids = [i for i in f.ids if self.state[i] == "crashed" and i not in self.removed]
-            for i in ids:
-                self.state[i] = "running"
+            ids = self._move([i for i in f.ids if i not in self.removed], StateEvent.RESTART)
             if len(ids) < len(f.ids):
                 detail["skipped"] = [i for i in f.ids if i not in ids]
         elif isinstance(f, Drop):
@@ -290,10 +374,11 @@ class FaultRunner:
         elif isinstance(f, Partition):
             detail = {"groups": [list(g) for g in f.groups], "until": f.until}
         elif isinstance(f, Noise):
-            sensor = self.base_sensor if kind == "noise_end" else dataclasses.replace(
-                self.base_sensor, range_noise_m=f.range_m, bearing_noise_rad=f.bearing_rad)
-            self.world.cfg = dataclasses.replace(self.world.cfg, sensor=sensor)
-            detail = {"range_m": sensor.range_noise_m, "bearing_rad": sensor.bearing_noise_rad}
+            base = self.base_sensor
+            r, b = ((base.range_noise_m, base.bearing_noise_rad) if kind == "noise_end"
+                    else (f.range_m, f.bearing_rad))
+            self.world.set_sensor_noise(r, b)
+            detail = {"range_m": r, "bearing_rad": b}
         elif isinstance(f, Arrive):
             detail = self._arrive(f, a.index, k)
             ids = [int(i) for i in detail["poses"]]
@@ -314,9 +399,9 @@ class FaultRunner:
         poses: dict[str, list[float]] = {}
         anchors: dict[str, int] = {}
         for i in f.ids:
-            if self.state[i] != "absent":
+            if not can_apply(self.state[i], StateEvent.ARRIVE):
                 continue  # cannot happen with a checked plan (no fault names it before)
-            running = [j for j, s in self.state.items() if s == "running" and w.present[j]]
+            running = [j for j in self.stepped if w.present[j]]
             spot = None
             for _ in range(ARRIVE_TRIES if running else 0):
                 j = running[int(rng.integers(len(running)))]
@@ -330,9 +415,8 @@ class FaultRunner:
             if spot is None:  # nobody to stand beside, or no room: it stays out
                 continue
             p, j = spot
-            w.poses[i] = (p[0], p[1], rng.uniform(-math.pi, math.pi))
-            w.present[i] = True
-            self.state[i] = "running"
+            w.place(i, float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi)))
+            self.state[i] = next_state(self.state[i], StateEvent.ARRIVE)
             poses[str(i)] = [round(float(v), 6) for v in w.poses[i]]
             anchors[str(i)] = j
         detail: dict[str, Any] = {"poses": poses, "beside": anchors}

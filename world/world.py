@@ -3,12 +3,15 @@
 `World.inbox_bytes()` builds tick k's inbox for every live robot from the poses at k and the
 broadcasts received at k-1 (a broadcast reaches robots one tick after it was sent, as on a
 real radio); `World.apply(outboxes)` stores the broadcasts and integrates eq. (1) once.
+Faults (world.faults.FaultRunner) change the world only through four methods: `set_present`,
+`set_sensor_noise`, `install_links` and `place`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +20,9 @@ from model.kinematics import DT_S, Limits
 from wire.messages import encode, encode_inbox
 from world import placement, sensing
 from world.sensing import SensorConfig
+
+if TYPE_CHECKING:
+    from world.faults import LinkModel
 
 WORLD_SEED_KEY = 0  # spawn_key of the world's own stream (sensor noise)
 PLACEMENT_SEED_KEY = 2  # spawn_key of the initial placement
@@ -53,7 +59,7 @@ class World:
         self.present[list(absent)] = False
         self.broadcasts: dict[int, dict[str, Any]] = {}
         self.tick = 0
-        self.links: Any = None  # a world.faults.LinkModel: drops, delays, partitions
+        self.links: LinkModel | None = None  # drops, delays, partitions (install_links)
         self.sent: dict[int, dict[int, dict[str, Any]]] = {}  # with links: tick -> broadcasts
         # for the recording: per robot, the ids whose broadcast its last inbox carried (what
         # it heard, after drops and partitions); [] for a robot not served
@@ -63,6 +69,27 @@ class World:
     def t_s(self) -> float:
         return self.tick * self.cfg.dt_s
 
+    # -- what faults may change (world.faults.FaultWorld) --------------------------------------
+    def set_present(self, i: int, present: bool) -> None:
+        """Put robot i's body in the world or take it out (a removed crash, a late robot)."""
+        self.present[i] = present
+
+    def set_sensor_noise(self, range_m: float, bearing_rad: float) -> None:
+        """Gaussian sigmas of every detection's range (m) and bearing (rad) from now on."""
+        sensor = dataclasses.replace(self.cfg.sensor, range_noise_m=range_m,
+                                     bearing_noise_rad=bearing_rad)
+        self.cfg = dataclasses.replace(self.cfg, sensor=sensor)
+
+    def install_links(self, links: LinkModel) -> None:
+        """Route every broadcast through `links` (drops, delays, partitions) from now on."""
+        self.links = links
+
+    def place(self, i: int, x: float, y: float, theta: float) -> None:
+        """Set robot i's body down at (x, y) m, heading theta rad (an arriving robot)."""
+        self.poses[i] = (x, y, theta)
+        self.present[i] = True
+
+    # -- a tick ------------------------------------------------------------------------------
     def detections(self) -> list[list[sensing.Detection]]:
         return sensing.detections(self.poses, self.ids, self.cfg.sensor, self.rng, self.present)
 
@@ -72,7 +99,7 @@ class World:
         dets = self.detections()
         self.inbox_ids = [[] for _ in self.ids]
         if self.links is not None:
-            return self._inbox_bytes_links(dets, self.ids if to is None else to)
+            return self._inbox_bytes_links(self.links, dets, self.ids if to is None else to)
         bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
         out = {}
         for i in self.ids if to is None else to:
@@ -83,18 +110,18 @@ class World:
                                   det, ids, bc_bytes)
         return out
 
-    def _inbox_bytes_links(self, dets: list[list[sensing.Detection]],
+    def _inbox_bytes_links(self, links: LinkModel, dets: list[list[sensing.Detection]],
                            to: list[int]) -> dict[int, bytes]:
         """inbox_bytes under faults: j's broadcast reaching i now is the one the LinkModel
         picks (sent 1 + delay ticks ago, not dropped, not cut by a partition)."""
-        groups = self.links.groups_at(self.tick)
+        groups = links.groups_at(self.tick)
         enc: dict[tuple[int, int], bytes] = {}
         out = {}
         for i in to:
             det = [[j, r, b] for j, r, b in dets[i]]
             ids, per = [], {}
             for j, _, _ in dets[i]:
-                s = self.links.pick(self.tick, j, i, self.sent, groups)
+                s = links.pick(self.tick, j, i, self.sent, groups)
                 if s is None:
                     continue
                 if (s, j) not in enc:
