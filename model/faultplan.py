@@ -8,6 +8,7 @@ checked against a run's size and length. world/faults.py applies a plan to a wor
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import tomllib
@@ -164,6 +165,18 @@ class FaultPlan:
             lines.append("")
         return "\n".join(lines)
 
+    def stream_keys(self) -> tuple[tuple[int, ...], ...]:
+        """Per fault, the key of its random streams: its content digest (fault_digest) and
+        how many identical faults come before it in the plan. A fault draws the same numbers
+        wherever it stands in the plan, so adding a fault changes no other fault's draws."""
+        seen: dict[tuple[int, ...], int] = {}
+        keys = []
+        for f in self.faults:
+            d = fault_digest(f)
+            keys.append((*d, seen.get(d, 0)))
+            seen[d] = seen.get(d, 0) + 1
+        return tuple(keys)
+
     def has(self, *kinds: str) -> bool:
         return any(kind_of(f) in kinds for f in self.faults)
 
@@ -177,6 +190,22 @@ class FaultPlan:
             _check_one(f, f"{kind_of(f)} at step {f.step}", n, steps)
         _check_timeline(self.faults)
         return self
+
+
+DIGEST_WORDS = 4  # 32-bit words of a fault's sha256 kept in its stream key (128 bits)
+
+
+def fault_digest(f: Fault) -> tuple[int, ...]:
+    """A stable identity of a fault's content: the sha256 of its canonical JSON (kind and
+    every field, keys sorted, float fields as floats so p = 1 and p = 1.0 are one fault),
+    folded to DIGEST_WORDS 32-bit words for a SeedSequence spawn_key."""
+    content: dict[str, Any] = {"kind": kind_of(f)}
+    for fld in dataclasses.fields(f):
+        v = getattr(f, fld.name)
+        content[fld.name] = float(v) if fld.type == "float" else v
+    text = json.dumps(_jsonable(content), sort_keys=True, separators=(",", ":"))
+    digest = hashlib.sha256(text.encode()).digest()
+    return tuple(int.from_bytes(digest[4 * w:4 * w + 4], "big") for w in range(DIGEST_WORDS))
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:

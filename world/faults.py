@@ -10,11 +10,15 @@ code, so a lockstep distributed run with faults equals the in-process run with o
 Deliveries: a broadcast robot j sends at tick s normally reaches robot i at tick s + 1, if i
 senses j then. A drop fault active at s loses it with probability p; a latency fault active
 at s holds it back by `ticks` (+ a uniform 0..jitter) more ticks; a partition active at the
-delivery tick loses it when i and j are in different groups. The draws for tick s come from
-`np.random.Generator(SeedSequence(seed, spawn_key=(FAULT_SEED_KEY, fault index, s)))`, one
-(N, N) matrix per active fault and tick, so a fate is a function of (seed, plan, s, j, i)
-only, however an engine iterates. Detections are physics, not messages: faults never hide a
-body from a sensor (only `remove` does).
+delivery tick loses it when i and j are in different groups. The draws of a fault at tick s
+come from `Generator(SeedSequence(seed, spawn_key=(FAULT_SEED_KEY, *key, s)))` (`fault_rng`),
+one (N, N) matrix per active fault and tick, where `key` is the fault's own identity, not its
+place in the plan (`FaultPlan.stream_keys`): four 32-bit words of the sha256 of its
+canonical JSON (kind and fields) and an occurrence number among identical faults. So a fate
+is a function of (seed, the fault, s, j, i) only, however an engine iterates, and adding a
+fault to a plan (say `--kill leader@S`, which goes before `--drop`) changes nothing before
+S. An arrival draws its spots from its own stream the same way. Detections are physics,
+not messages: faults never hide a body from a sensor (only `remove` does).
 
 A robot's fault state is a small state machine (`RobotState`, `next_state`): it starts
 RUNNING, or ABSENT if it arrives later; CRASH takes a running or paused robot to CRASHED,
@@ -79,6 +83,12 @@ from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for 
 from world.sensing import SensorConfig
 
 
+def fault_rng(seed: int, key: tuple[int, ...], s: int) -> np.random.Generator:
+    """The draws of the fault with stream key `key` (FaultPlan.stream_keys) at tick s."""
+    return np.random.default_rng(np.random.SeedSequence(
+        seed, spawn_key=(FAULT_SEED_KEY, *key, s)))
+
+
 # -- deliveries ------------------------------------------------------------------------------
 def _mask(ids: tuple[int, ...] | None, n: int) -> np.ndarray:
     m = np.zeros(n, dtype=bool)
@@ -99,17 +109,17 @@ class LinkModel:
 
     def __init__(self, plan: FaultPlan, n: int, seed: int) -> None:
         self.n, self.seed = n, seed
-        self.drops = [(k, f) for k, f in enumerate(plan.faults) if isinstance(f, Drop)]
-        self.lats = [(k, f) for k, f in enumerate(plan.faults) if isinstance(f, Latency)]
+        keyed = list(zip(plan.stream_keys(), plan.faults, strict=True))
+        self.drops = [(key, f) for key, f in keyed if isinstance(f, Drop)]
+        self.lats = [(key, f) for key, f in keyed if isinstance(f, Latency)]
         self.parts = [f for f in plan.faults if isinstance(f, Partition)]
         self.max_delay = sum(f.ticks + f.jitter for _, f in self.lats)
         self._fates: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.counters = {"delivered": 0, "delayed": 0, "dropped": 0, "partitioned": 0,
                          "superseded": 0}
 
-    def _rng(self, index: int, s: int) -> np.random.Generator:
-        return np.random.default_rng(np.random.SeedSequence(
-            self.seed, spawn_key=(FAULT_SEED_KEY, index, s)))
+    def _rng(self, key: tuple[int, ...], s: int) -> np.random.Generator:
+        return fault_rng(self.seed, key, s)
 
     def fates(self, s: int) -> tuple[np.ndarray, np.ndarray]:
         """(dropped, delay): (N, N) arrays indexed [sender j, receiver i] for tick s."""
@@ -301,6 +311,7 @@ class FaultRunner:
         self.base_sensor = world.cfg.sensor
         self.events: list[dict[str, Any]] = []
         self.todo = _actions(plan)
+        self.keys = plan.stream_keys()  # per fault, the key of its random streams
         self._paused: dict[int, list[int]] = {}  # pause fault index -> the robots it stopped
         self.links: LinkModel | None = None
         if plan.has("drop", "latency", "partition"):
@@ -380,7 +391,7 @@ class FaultRunner:
             self.world.set_sensor_noise(r, b)
             detail = {"range_m": r, "bearing_rad": b}
         elif isinstance(f, Arrive):
-            detail = self._arrive(f, a.index, k)
+            detail = self._arrive(f, self.keys[a.index], k)
             ids = [int(i) for i in detail["poses"]]
         elif isinstance(f, BadActor):
             ids = [f.target]
@@ -389,12 +400,11 @@ class FaultRunner:
                 "ids": ids, "detail": detail, "fault": a.index}
 
 
-    def _arrive(self, f: Arrive, index: int, k: int) -> dict[str, Any]:
-        """Set f's robots down beside the swarm (seeded by (seed, fault index, k)): each
+    def _arrive(self, f: Arrive, key: tuple[int, ...], k: int) -> dict[str, Any]:
+        """Set f's robots down beside the swarm (seeded by (seed, f's stream key, k)): each
         next to a running robot drawn at random, 1.5..near_m m from it and >= 1 m from
         every body; then they are served from this tick on."""
-        rng = np.random.default_rng(
-            np.random.SeedSequence(self.seed, spawn_key=(FAULT_SEED_KEY, index, k)))
+        rng = fault_rng(self.seed, key, k)
         w = self.world
         poses: dict[str, list[float]] = {}
         anchors: dict[str, int] = {}
