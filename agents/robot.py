@@ -176,7 +176,7 @@ class Robot:
         return self.mode is Mode.LEADING
 
     def _event(self, event: ModeEvent) -> None:
-        """Feed the mode machine; an illegal event raises (agents.modes.IllegalTransition)."""
+        """Feed the mode machine; an illegal event raises (agents.modes.IllegalTransitionError)."""
         self.mode = next_mode(self.mode, event)
 
     # -- the step ---------------------------------------------------------------------------
