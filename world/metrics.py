@@ -14,6 +14,9 @@ from model.geometry import LEFT, RIGHT, desired_pose, follower_frame_error, phi_
 
 CONVERGED_ERROR_M = 0.1  # swarm-mean error below which the swarm counts as converged
 TAIL_STEPS = 100  # mean_error_m averages the last this many steps
+GONE_TICKS = 10  # a robot with no outbox scored in the last this many ticks is gone (killed
+# from outside): more than the real-time mode's window for a late command (world.node's
+# TICK_WINDOW, 10 ticks), so a late or once-lost outbox does not count a robot as gone
 
 
 def true_error(poses: np.ndarray, follower: int, target: int, side: int,
@@ -62,6 +65,18 @@ def v_problems(leader: int, targets: dict[int, int | None], sides: dict[int, int
                 break
             seen.add(cur)
     return problems
+
+
+def judged_robots(heard: dict[int, int], last_step: int, alive: set[int] | None,
+                  leader: int, gone_ticks: int = GONE_TICKS) -> set[int]:
+    """The robots the final V is judged over: those in `alive` (all, if None) that had an
+    outbox scored (`heard`: id -> last step) within `gone_ticks` of `last_step`, and the leader.
+
+    Without it a robot killed from outside (not a planned fault, so still in `alive`) kept
+    its last target in the V while the last tick's untracked count no longer saw it.
+    """
+    recent = {i for i, k in heard.items() if k > last_step - gone_ticks}
+    return (recent if alive is None else recent & alive) | {leader}
 
 
 def convergence_step(series: list[float], threshold: float = CONVERGED_ERROR_M) -> int | None:
