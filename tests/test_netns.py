@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from bus import wait_until
 
 from launcher.engine import RunConfig, run_inprocess
 
@@ -49,6 +50,13 @@ def two_hosts():  # type: ignore[no-untyped-def]
         subprocess.run(["ip", "netns", "del", b], capture_output=True)
 
 
+def listening(ns: str, port: int) -> bool:
+    """True once a TCP socket listens on `port` inside network namespace `ns`."""
+    p = subprocess.run(["ip", "netns", "exec", ns, "ss", "-Hltn", f"sport = :{port}"],
+                       capture_output=True, text=True)
+    return p.returncode == 0 and bool(p.stdout.strip())
+
+
 def in_ns(ns: str, *argv: str) -> subprocess.Popen:  # type: ignore[type-arg]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "launcher.cli",
@@ -61,9 +69,7 @@ def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> 
     n, steps = 5, 300
     procs = [in_ns(a, "router", "--listen", ep)]
     try:
-        import time
-
-        time.sleep(1.0)
+        wait_until(lambda: listening(a, 7447), 30, "the router to listen")
         procs.append(in_ns(a, "world", "--run", "ns", "--connect", ep, "--n", str(n),
                            "--steps", str(steps), "--seed", "4", "--out", str(tmp_path),
                            "--quiet"))
