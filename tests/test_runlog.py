@@ -123,3 +123,45 @@ def test_formation_summary_has_no_flocking_key() -> None:
     log.record(0, v_poses(), v_outs({0, 1, 2, 3}))
     s = log.summary({"behaviour": "formation"}, v_poses(), {})
     assert "flocking" not in s and s["valid_v"] is True and s["final_untracked"] == 0
+
+
+CHILD = """
+import sys
+from pathlib import Path
+import numpy as np
+sys.path.insert(0, {tests!r})
+from test_runlog import v_outs, v_poses
+from world.runlog import RunLog
+log = RunLog(Path({out!r}), 4, 0, 2.0)
+k = 0
+while True:
+    log.record(k, v_poses() + np.array([k * 1e-3, 0.0, 0.0]), v_outs({{0, 1, 2, 3}}))
+    k += 1
+"""
+
+
+def test_sigkilled_writer_leaves_whole_rows(tmp_path: Path) -> None:
+    """A process killed mid-run (SIGKILL: no flush, no close) leaves whole rows only."""
+    import signal
+    import subprocess
+    import sys
+
+    from bus import wait_until
+
+    tests = str(Path(__file__).resolve().parent)
+    p = subprocess.Popen([sys.executable, "-c", CHILD.format(tests=tests, out=str(tmp_path))],
+                         cwd=Path(tests).parent)
+    try:
+        wait_until(lambda: (tmp_path / "swarm.csv").exists()
+                   and (tmp_path / "swarm.csv").read_bytes().count(b"\n") > 200, 60,
+                   "200 ticks on disk")
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    s = salvage(tmp_path)
+    assert s["steps"] > 200 and s["last_step"] == s["steps"] - 1
+    assert s["trimmed_bytes"] == {"robots.csv": 0, "swarm.csv": 0, "poses.csv": 0}
+    # a tick is written robots, swarm, poses: a kill between files leaves them a tick apart
+    poses, robots = read_lines(tmp_path / "poses.csv"), read_lines(tmp_path / "robots.csv")
+    assert (len(poses) - 1) % 4 == 0 and (len(poses) - 1) // 4 in (s["steps"] - 1, s["steps"])
+    assert (len(robots) - 1) % 3 == 0 and (len(robots) - 1) // 3 in (s["steps"], s["steps"] + 1)
