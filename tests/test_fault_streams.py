@@ -9,8 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from launcher.engine import RunConfig, run_inprocess
+from launcher.engine import run_inprocess
 from model.faultplan import DIGEST_WORDS, fault_digest
+from model.spec import spec_for
 from world.faults import LEADER, Arrive, Crash, Drop, FaultPlan, Latency, LinkModel
 
 N, STEPS, SEED, S = 7, 160, 3, 90
@@ -24,7 +25,7 @@ def _rows(out: Path, name: str, before: int) -> list[list[str]]:
 
 def _run(tmp_path: Path, tag: str, plan: FaultPlan) -> Path:
     out = tmp_path / tag
-    run_inprocess(RunConfig(N, STEPS, SEED), out, plan=plan.check(N, STEPS))
+    run_inprocess(spec_for(N, STEPS, SEED, faults=plan), out)
     return out
 
 
