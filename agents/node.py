@@ -12,7 +12,6 @@ counted and dropped.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import queue
 import sys
@@ -26,6 +25,7 @@ from model.spec import RunSpec
 from wire import keys
 from wire.messages import WireError, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
+from wire.status import decode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 
 
@@ -82,9 +82,9 @@ def run(cfg: NodeConfig) -> int:
 
     def on_status(sample: zenoh.Sample) -> None:
         try:
-            event = json.loads(sample.payload.to_bytes()).get("event")
-        except (ValueError, AttributeError):
-            return
+            event = decode_status(sample.payload.to_bytes())["event"]
+        except WireError:
+            return  # not a status of the world's: not a sign of it either
         heard[0] = time.monotonic()  # the world is there, even if it serves us nothing
         if event in ("done", "failed"):
             stop.set()

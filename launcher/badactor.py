@@ -106,7 +106,9 @@ class BadActor:
                                 "step": 0, "detail": {}}).encode())
             put(st, json.dumps({"event": "progress"}).encode())
             put(st, b"[not, json")
-            put(st, json.dumps({"event": "done"}).encode())
+            put(st, json.dumps({"event": "done"}).encode())  # malformed: dropped
+            # well formed (the format is public): robots cannot tell it from the world's
+            put(st, json.dumps({"event": "done", "steps": 0, "interrupted": False}).encode())
         elif mode == "spoof":
             self.watch(target)
             while not self.inboxes.empty():  # only inboxes that arrive from now on

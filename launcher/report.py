@@ -104,7 +104,8 @@ def _speed_lines(s: dict[str, Any]) -> list[str]:
     steps = s.get("steps")
     if not isinstance(sps, (int, float)) or steps is None:
         return []
-    return [f"{steps} steps, {sps:.0f} steps/s"]
+    unit = "ticks/s" if s.get("mode") == "distributed" else "steps/s"
+    return [f"{steps} steps, {sps:.0f} {unit}"]
 
 
 def warning_lines(s: dict[str, Any]) -> list[str]:

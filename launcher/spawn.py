@@ -387,9 +387,12 @@ class Supervisor:
 
 
 def _put_status(sup: Supervisor, data: bytes) -> None:
+    from wire.messages import WireError
+    from wire.status import decode_status
+
     try:
-        sup.status.put(json.loads(data))
-    except ValueError:  # not JSON: not from the world
+        sup.status.put(dict(decode_status(data)))
+    except WireError:  # malformed: not from the world (counted nowhere: anyone can put)
         pass
 
 
@@ -514,16 +517,13 @@ def _salvaged(sup: Supervisor, cfg: SpawnConfig) -> dict[str, Any]:
 
     spec = cfg.spec
     got: dict[str, Any] = {}
-    salvage = getattr(runlog, "salvage", None)
-    if salvage is not None:
-        try:
-            got = salvage(cfg.out)
-        except (OSError, ValueError) as exc:
-            got = {"error": str(exc)}
+    try:
+        got = runlog.salvage(cfg.out)
+    except (OSError, ValueError) as exc:
+        got = {"salvaged": False, "salvage_error": str(exc)}
     reported = sup.progress["step"] if sup.progress else 0
-    steps = max(int(got.get("steps", 0) or 0), reported)
-    return {"mode": "distributed", **spec.describe(), "steps": steps,
-            "clock": spec.clock.name, "interrupted": True, "salvaged": got,
+    return {"mode": "distributed", **spec.describe(), "clock": spec.clock.name,
+            "interrupted": True, **got, "steps": int(got.get("steps", 0) or 0),
             "last_progress_step": reported}
 
 
@@ -583,11 +583,11 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
         sup.end_recording(summary)
         summary["processes"] = [ch.describe() for ch in sup.children]
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    for text in _console_lines(summary):
+        print(text)
     if code != 0:
         print(f"launcher: {line}; outputs in {cfg.out}/", file=sys.stderr)
         return code
-    for text in _console_lines(summary):
-        print(text)
     print(f"outputs in {cfg.out}/ (spec.json, summary.json, swarm.csv, robots.csv, poses.csv"
           f"{', run.rrd' if cfg.spec.record.enabled else ''})")
     return 0

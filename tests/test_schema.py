@@ -53,7 +53,7 @@ def outbox(**over: Any) -> Any:
 STATUS_EXAMPLES: dict[str, dict[str, Any]] = {
     "ready": {"ready_s": 0.42},
     "progress": {"step": 11, "steps": 100, "sim_time_s": 1.1, "mean_error_m": 0.3,
-                 "ticks_per_s": 250.0},
+                 "ticks_per_s": 250.0, "late_ticks": 0},
     "fault": {"step": 30, "t_s": 3.0, "kind": "crash", "ids": [0], "fault": 0,
               "detail": {"remove": False, "leader": True, "signalled": True}},
     "done": {"steps": 100, "interrupted": False},

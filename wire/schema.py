@@ -164,6 +164,8 @@ STATUS: dict[str, tuple[Field, ...]] = {
         F("mean_error_m", "float|null", 0.0, LIMIT_ABS, "m",
           "mean formation error of the tick (null: none yet)"),
         F("ticks_per_s", "float", 0.0, LIMIT_ABS, "1/s", "ticks per wall-clock second"),
+        F("late_ticks", "int", 0, SEQ_MAX, "",
+          "ticks so far integrated without some robot's outbox"),
     ),
     "fault": (
         F("step", "int", 0, SEQ_MAX, "", "tick at which the fault fired"),

@@ -96,6 +96,7 @@ class ProgressStatus(TypedDict):
     sim_time_s: float
     mean_error_m: float | None
     ticks_per_s: float
+    late_ticks: int
 
 
 class FaultStatus(TypedDict):

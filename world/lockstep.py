@@ -226,7 +226,7 @@ class TickLoop:
                            self.plan.late_ids())
         self.runner = FaultRunner(self.plan, self.world, spec.seed, LEADER_ID)
         self.trace = faultmetrics.LeaderTrace(self.world.cfg.sensor.range_m)
-        self.log = RunLog(out, spec.n, LEADER_ID, L_D_M)
+        self.log = RunLog(out, spec.n, LEADER_ID, L_D_M, spec.control.behaviour)
         self.done = 0  # ticks integrated
         self.last_error = math.nan
 

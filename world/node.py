@@ -32,6 +32,7 @@ from model.spec import RunSpec
 from wire import keys
 from wire.messages import outbox_rows, truth_message
 from wire.proc import die_with_parent, stop_event
+from wire.status import encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 from world.faults import PROCESS_KINDS, describe_event
 from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, message_counts
@@ -203,7 +204,7 @@ def run(cfg: WorldNodeConfig) -> int:
     status_pub = session.declare_publisher(keys.world_status(cfg.run), congestion_control=block)
 
     def status(event: str, **extra: Any) -> None:
-        status_pub.put(json.dumps({"event": event, **extra}).encode())
+        status_pub.put(encode_status(event, **extra))
 
     ex = BusExchange(cfg, session, loop.world.ids, stop, status)
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
