@@ -19,6 +19,7 @@ from launcher.engine import run_inprocess
 from model.spec import spec_for
 from wire import keys
 from wire.messages import decode_inbox, decode_truth, encode, outbox_message
+from wire.status import encode_status
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -297,7 +298,8 @@ def test_idle_robot_stays_while_the_world_talks() -> None:
             pub = s.declare_publisher(keys.world_status("idle"))
             t0 = time.monotonic()
             while time.monotonic() - t0 < 3.0:  # 3 idle-timeouts of progress, no inbox
-                pub.put(json.dumps({"event": "progress", "step": 1}).encode())
+                pub.put(encode_status("progress", step=1, steps=10, sim_time_s=0.1,
+                                      mean_error_m=None, ticks_per_s=10.0, late_ticks=0))
                 time.sleep(0.2)
                 assert robot.poll() is None, "left although the world was talking"
             assert robot.wait(timeout=60) == 3  # leaves once the world is silent 1.0 s
