@@ -18,4 +18,6 @@ def robot_config(spec: RunSpec) -> RobotConfig:
     cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter)
     if c.fixed_gains is not None:
         cfg = replace(cfg, fixed_gains=tuple(c.fixed_gains))
+    if c.switch_margin != cfg.tuner.switch_margin:
+        cfg = replace(cfg, tuner=replace(cfg.tuner, switch_margin=c.switch_margin))
     return cfg

@@ -169,6 +169,9 @@ class OnlineTuner:
         self.calls = 0
         self.applied: np.ndarray | None = None  # normalised gains in use
         self.mean_f = float("nan")
+        # the last update, for studies of the optimizer (launcher/optimizers.py): the state
+        # it scored, the optimizer's best cost there, the cost of the gains used after it
+        self.last_update: tuple[TrackState, float, float] | None = None
 
     def _fitness(self, st: TrackState) -> Callable[[np.ndarray], np.ndarray]:
         cfg = self.cfg
@@ -210,8 +213,11 @@ class OnlineTuner:
         else:
             self.bso.step(evaluate, reevaluate=True, candidates=self.cfg.candidates_per_update)
         self.mean_f = float(np.mean(self.bso.fit))
+        used_f = applied_f[0]
         if self.bso.best_f < applied_f[0] * (1.0 - self.cfg.switch_margin):
             self.applied = self.bso.best_x
+            used_f = self.bso.best_f
+        self.last_update = (st, self.bso.best_f, used_f)
 
     def restart(self) -> None:
         """The target changed: large steps again (eq. 18 restarted)."""

@@ -93,7 +93,22 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    metavar="A", help="weight of a new slot-error measurement against its "
                    "prediction (default 1: no filter, as in the paper; 0.3 for noisy sensors, "
                    "docs/method.md)")
+    p.add_argument("--switch-margin", type=_margin, default=None, metavar="M",
+                   help="online tuners adopt the optimizer's best gains when they are this "
+                   "much better than the gains in use (default 0.1; 0: every update, as in the "
+                   "paper's Algorithm 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _margin(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--switch-margin must be a number, got {text!r}") \
+            from None
+    if not (math.isfinite(v) and 0 <= v < 1):
+        raise argparse.ArgumentTypeError(f"--switch-margin must be in [0, 1), got {text}")
+    return v
 
 
 def _gains(text: str) -> tuple[float, ...]:
@@ -112,6 +127,7 @@ def _gains(text: str) -> tuple[float, ...]:
 SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route", "--route"),
                 ("behaviour", "--behaviour"), ("tuning", "--tuning"),
                 ("fixed_gains", "--fixed-gains"), ("error_filter", "--error-filter"),
+                ("switch_margin", "--switch-margin"),
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
@@ -143,7 +159,8 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
     try:
         control = ControlSpec(args.behaviour or "formation", args.tuning or "bso",
                               args.fixed_gains, 1.0 if args.error_filter is None
-                              else args.error_filter)
+                              else args.error_filter, 0.1 if args.switch_margin is None
+                              else args.switch_margin)
         record = RecordSpec(not getattr(args, "no_record", False),
                             getattr(args, "record_inboxes", None) or INBOXES_DEFAULT
                             if getattr(args, "record_inboxes", 0) != "all" else None)
@@ -477,6 +494,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         run_experiment,
     )
 
+    if args.name == "optimizers":  # launcher/optimizers.py: paired seeds 1..runs
+        return _optimizers(args)
     if args.name == "faults":  # the fault suite (launcher/faultexp.py), seeds 1..runs
         if args.sizes not in (None, (11,)) or args.steps or args.replot:
             sys.stderr.write("launcher: error: experiment faults runs its own scenarios "
@@ -502,6 +521,26 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return run_experiment(ExperimentConfig(
         name=args.name, out=out, runs=runs, sizes=sizes, jobs=jobs, engine=args.engine,
         steps=args.steps, quiet=args.quiet, command=cmd))
+
+
+def _optimizers(args: argparse.Namespace) -> int:
+    import os
+
+    from launcher import optimizers
+    from launcher.experiments import DEFAULT_RUNS, DEFAULT_SIZES
+
+    if args.engine != "inprocess" or args.replot:
+        _fail("experiment optimizers runs in-process (it reads each robot's tuner) and has no "
+              "--replot")
+    out = args.out or Path("runs") / "experiment-optimizers"
+    runs = args.runs or DEFAULT_RUNS["optimizers"]
+    rows = optimizers.run(out, runs, args.sizes or DEFAULT_SIZES["optimizers"],
+                          args.jobs or os.cpu_count() or 1,
+                          None if args.quiet else lambda m: print(f"optimizers: {m}",
+                                                                  file=sys.stderr),
+                          args.steps)
+    print(f"{len(rows)} runs; table in {out}/optimizers.md, figure {out}/optimizers.png")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -45,6 +45,8 @@ class ControlSpec:
     tuning: str = "bso"  # bso: online BSO-OS (the paper); fixed; pso, random: baselines
     fixed_gains: tuple[float, ...] | None = None  # tuning "fixed": 9 gains (None: default set)
     error_filter: float = 1.0  # weight of a new slot-error measurement; 1 = no filter (paper)
+    switch_margin: float = 0.1  # online tuners: adopt the optimizer's best when this much
+    # better than the gains in use (0: every update, the paper's Algorithm 3)
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,8 @@ class RunSpec:
                             f"{list(c.fixed_gains)}")
         if not (_finite(c.error_filter) and 0 < c.error_filter <= 1):
             raise SpecError(f"control.error_filter must be in (0, 1], got {c.error_filter}")
+        if not (_finite(c.switch_margin) and 0 <= c.switch_margin < 1):
+            raise SpecError(f"control.switch_margin must be in [0, 1), got {c.switch_margin}")
         r = self.clock.rate_hz
         if r is not None and not (_finite(r) and 0 < r <= 1e6):
             raise SpecError(f"clock.rate_hz must be > 0 (or null: lockstep), got {r}")
@@ -119,7 +123,7 @@ class RunSpec:
         c = self.control
         return {"n_robots": self.n, "steps": self.steps, "seed": self.seed, "dt_s": DT_S,
                 "route": self.route, "behaviour": c.behaviour, "tuning": c.tuning,
-                "error_filter": c.error_filter}
+                "error_filter": c.error_filter, "switch_margin": c.switch_margin}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
