@@ -1,11 +1,15 @@
 """A PNG of the Rerun web viewer showing a recording (docs/recording.png), headless.
 
 Serves RUN.rrd with `rerun --web-viewer` on loopback, opens it in headless Chromium
-(software rendering), waits for the viewer to load and the data to stream in, and saves a
-screenshot through the Chrome DevTools protocol (a minimal websocket client: stdlib only).
-Needs `chromium` (Debian: apt-get install chromium).
+(software rendering) and waits until the viewer holds the whole recording: it captures the
+page every POLL_S seconds (Chrome DevTools protocol, a minimal websocket client) and stops
+once the picture below the top bar has not changed for STABLE_S seconds. While data still
+streams in, the time cursor (which follows the latest data), the plots and the map move,
+so a still picture is the end of the run, loaded. Prints the load time (navigation to the
+first still capture) and saves the last capture. Needs `chromium` (Debian: apt-get install
+chromium) and Pillow (to crop and scale).
 
-    python scripts/screenshot_viewer.py RUN_DIR/run.rrd docs/recording.png [--wait 25]
+    python scripts/screenshot_viewer.py RUN_DIR/run.rrd docs/recording.png [--timeout 300]
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import tempfile
 import time
 import urllib.parse
 import urllib.request
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
@@ -129,12 +134,52 @@ def devtools_tabs(port: int, timeout_s: float = 60.0) -> list[dict[str, Any]]:
             time.sleep(0.5)
 
 
+POLL_S = 1.0
+STABLE_S = 6.0  # the picture must hold this long: the viewer is done loading
+TOP_BAR_PX = 40  # the top bar shows a changing latency figure: not compared
+
+
+def still(png: bytes) -> bytes:
+    """The part of a capture that must stop changing: all but the top bar, as raw pixels."""
+    from PIL import Image
+
+    im = Image.open(BytesIO(png)).convert("RGB")
+    return im.crop((0, TOP_BAR_PX, im.width, im.height)).tobytes()
+
+
+def wait_loaded(ws: WebSocket, t0: float, timeout_s: float) -> tuple[bytes, float | None]:
+    """(the last capture, seconds from navigation to the first capture of the still run);
+    None if the picture never held still within the timeout."""
+    last, since = b"", None
+    while time.monotonic() - t0 < timeout_s:
+        t = time.monotonic()
+        png = base64.b64decode(ws.call("Page.captureScreenshot", format="png")["data"])
+        key = still(png)
+        if key != last:
+            last, since = key, t
+        elif since is not None and t - since >= STABLE_S:
+            return png, since - t0
+        time.sleep(max(0.0, POLL_S - (time.monotonic() - t)))
+    return png, None
+
+
+def save(png: bytes, out: Path, width: int | None) -> None:
+    from PIL import Image
+
+    im = Image.open(BytesIO(png)).convert("RGB")
+    if width and im.width > width:
+        im = im.resize((width, round(im.height * width / im.width)), Image.LANCZOS)
+    im.save(out, optimize=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("rrd", type=Path)
     ap.add_argument("png", type=Path)
-    ap.add_argument("--wait", type=float, default=25.0, help="seconds to let the viewer load")
+    ap.add_argument("--timeout", type=float, default=300.0,
+                    help="seconds to wait for the viewer to hold the whole recording")
     ap.add_argument("--size", default="1600,1000")
+    ap.add_argument("--width", type=int, default=None, help="scale the PNG to this width")
     a = ap.parse_args(argv)
     chrome = shutil.which("chromium") or shutil.which("chromium-browser")
     if chrome is None:
@@ -155,17 +200,19 @@ def main(argv: list[str] | None = None) -> int:
             tabs = devtools_tabs(cdp)
             ws = WebSocket(next(t for t in tabs if t["type"] == "page")["webSocketDebuggerUrl"])
             proxy = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
+            t0 = time.monotonic()
             ws.call("Page.navigate", url=f"http://127.0.0.1:{web}/?url={proxy}")
-            time.sleep(a.wait)
-            shot = ws.call("Page.captureScreenshot", format="png")
-            a.png.write_bytes(base64.b64decode(shot["data"]))
+            time.sleep(2.0)  # the page itself
+            png, load_s = wait_loaded(ws, t0, a.timeout)
+            save(png, a.png, a.width)
         finally:
             if ws is not None:
                 ws.sock.close()
             stop(browser, group=False)  # chromium ends (and reaps) its own helpers
             stop(viewer, group=True)  # `rerun` may be a wrapper around the binary
-    print(f"wrote {a.png} ({a.png.stat().st_size // 1024} KB)")
-    return 0
+    print(json.dumps({"png": str(a.png), "kb": a.png.stat().st_size // 1024,
+                      "load_s": None if load_s is None else round(load_s, 1)}))
+    return 0 if load_s is not None else 1
 
 
 if __name__ == "__main__":

@@ -36,9 +36,10 @@ pytestmark = [pytest.mark.timeout(120),
               pytest.mark.filterwarnings("ignore:RRD file has no footer")]
 
 WORLD = {"/world/robots", "/world/trails", "/world/headings", "/world/follow", "/world/route",
-         "/world/leader_range", "/world/inbox/0", "/world/inbox/1"}
+         "/world/leader_range", "/world/strays", "/world/silent", "/world/inbox/0",
+         "/world/inbox/1"}
 SWARM = {"/swarm/mean_error_m", "/swarm/min_separation_m", "/swarm/untracked",
-         "/swarm/messages", "/swarm/ticks_per_s"}
+         "/swarm/leader", "/swarm/messages", "/swarm/ticks_per_s"}
 
 
 def column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:  # type: ignore[type-arg]
@@ -70,8 +71,30 @@ def entity_paths(path: Path) -> set[str]:
 
 
 def events(path: Path) -> list[tuple[int, str]]:
+    """(step, text) of each event line; the text as logged starts with "#<step>  "."""
     t, text = column(path, "/events", "TextLog:text")
-    return [(int(k), s[0] if isinstance(s, list) else s) for k, s in zip(t, text, strict=True)]
+    out = []
+    for k, s in zip(t, text, strict=True):
+        line = s[0] if isinstance(s, list) else s
+        head, _, body = line.partition("  ")
+        assert head == f"#{k}", line
+        out.append((int(k), body))
+    return out
+
+
+def held(t: np.ndarray, v: np.ndarray, steps: int) -> np.ndarray:
+    """A series logged only where it changes, held forward to every step 0..steps-1."""
+    assert t[0] == 0 and (np.diff(t) > 0).all()
+    return v[np.searchsorted(t, np.arange(steps), side="right") - 1]
+
+
+def csv_series(run_dir: Path, i: int, cols: list[str]) -> np.ndarray:
+    """Robot i's columns of robots.csv, one row per step (blank: NaN)."""
+    import csv
+
+    with open(run_dir / "robots.csv") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["id"] == str(i)]
+    return np.array([[float(r[c]) if r[c] else math.nan for c in cols] for r in rows])
 
 
 def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ignore[type-arg]
@@ -84,10 +107,15 @@ def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ig
     for i in range(n):
         t, v = scalars(rrd, f"/robots/{i}/cmd")
         assert t.tolist() == list(range(steps)) and v.shape == (steps, 2)
-    for i in range(1, n):  # followers: error, gains, fitness
-        for name, width in (("error", 4), ("gains", 9), ("fitness", 2)):
+    for i in range(1, n):  # followers: error every step; gains and fitness where they change
+        t, v = scalars(rrd, f"/robots/{i}/error")
+        assert t.tolist() == list(range(steps)) and v.shape == (steps, 4), i
+        for name, cols in (("gains", [f"g{k}" for k in range(9)]), ("fitness",
+                                                                    ["fbest", "fmean"])):
             t, v = scalars(rrd, f"/robots/{i}/{name}")
-            assert len(t) == steps and v.shape == (steps, width), (i, name)
+            assert len(t) < steps and v.shape[1] == len(cols), (i, name)
+            assert np.allclose(held(t, v, steps), csv_series(rrd.parent, i, cols),
+                               equal_nan=True), (i, name)
     t, err = scalars(rrd, "/swarm/mean_error_m")
     tail = err[t >= steps - 100, 0]
     assert math.isclose(float(np.nanmean(tail)), s["mean_error_m"], rel_tol=1e-9)
@@ -139,6 +167,18 @@ def test_spawn_recording_matches_summary(tmp_path: Path) -> None:
     assert any("down (left the bus)" in e for e in text)
     assert any(e.startswith("launcher: 6 of 6 processes exited 0") for e in text)
     verify(rrd)
+    chunks, unoptimized = chunk_stats(rrd)  # compacted as it closed
+    assert not unoptimized and chunks < 100 + 10 * n, chunks  # static: ~4 a robot
+
+
+def chunk_stats(rrd: Path) -> tuple[int, bool]:
+    """(chunks, whether `rerun rrd stats` warns that the recording is unoptimized)."""
+    p = subprocess.run(["rerun", "rrd", "stats", str(rrd)], capture_output=True, text=True,
+                       timeout=60)
+    out = p.stdout + p.stderr
+    line = next(x for x in out.splitlines() if x.startswith("num_chunks ="))
+    return int(line.split("=")[1].replace(" ", "").replace("\u202f", "")), \
+        "unoptimized" in out
 
 
 def verify(rrd: Path, footers: bool = True) -> None:

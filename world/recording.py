@@ -1,15 +1,19 @@
 """Rerun recording of a run (docs/recording.md).
 
-Two halves. `tick_frame` (pure) turns what one tick produced -- ground-truth poses, the
-outboxes integrated, who was in whose inbox, message counters -- into arrays. `Recorder`
-buffers frames and logs them as columns (`send_columns`, one call per entity for up to a
-few hundred steps: ~3 us a row instead of ~50 us a `log` call), then flushes the file, at
-least once a second, so a killed run keeps all but its last second.
+Two halves. world/recframe.py (pure) turns what one tick produced into a `TickFrame` and
+the event lines; `Recorder` buffers frames and logs them as columns (`send_columns`, one
+call per entity for up to a few hundred steps: ~3 us a row instead of ~50 us a `log`
+call), logging a piecewise-constant series (gains, BSO fitness, the leader) only where it
+changes, then flushes the file at least once a second, so a killed run keeps all but its
+last second. `close` writes the footer and then compacts the file as `rerun rrd optimize`
+does (a few hundred large chunks instead of one per entity per flush, which the viewer
+loads in seconds), replacing it atomically: a kill during compaction leaves the whole
+uncompacted file.
 
 Both engines use both halves: the in-process engine directly, `launcher spawn` through the
 recorder process (world/recorder.py), which rebuilds the same frames from the world's
 `world/tick` messages; both recordings have the same entity paths. The swarm is logged as
-batched arrays (one entity for all robots), so the viewer stays fast at 100+ robots. rerun
+batched arrays (one entity for all robots), so the viewer stays fast at 200 robots. rerun
 is imported inside `Recorder` only, never by robot processes (it costs ~93 MiB: REFERENCE.md
 section 6).
 """
@@ -17,155 +21,59 @@ section 6).
 from __future__ import annotations
 
 import json
-import math
+import os
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from world import metrics
-from world.sensing import min_separation
+from world.recframe import (  # noqa: F401 - re-exported: the engines import them from here
+    LEADER,
+    LEFT,
+    RIGHT,
+    ROLE_NAMES,
+    SILENT,
+    STRAY,
+    LeaderLog,
+    MessageLog,
+    TickFrame,
+    changes,
+    end_level,
+    end_line,
+    end_lines,
+    fault_line,
+    tick_frame,
+)
 
 APP_ID = "bso-swarm"
-LEADER, LEFT, RIGHT, NO_SIDE, SILENT = range(5)  # colour classes of a robot at a tick
-ROLE_NAMES = ("leader", "left wing", "right wing", "no side", "silent (no outbox)")
-ROLE_RGB = np.array([(20, 20, 20), (40, 110, 230), (220, 50, 50), (150, 150, 150),
-                     (255, 150, 0)], dtype=np.uint8)
-ROBOT_RADIUS_M = 0.15  # drawn size of a robot on the map
-HEADING_ARROW_M = 0.4
+# map colours by role (recframe: LEADER, LEFT, RIGHT, STRAY, SILENT): leader black, wings
+# blue and red, strays magenta (ringed), silent bodies orange (crossed)
+ROLE_RGB = np.array([(10, 10, 10), (40, 110, 230), (220, 50, 50), (230, 0, 200),
+                     (255, 140, 0)], dtype=np.uint8)
+ROLE_RADIUS_UI = np.array([-9.0, -5.0, -5.0, -6.0, -6.0], dtype=np.float32)  # negative:
+# UI points, so robots stay visible at any zoom (N = 201 spans ~60 m); the leader largest
+STRAY_RING_M = 0.6  # radius of the ring drawn around a stray
+CROSS_M = 0.5  # half the span of the cross drawn over a silent body
+HEADING_ARROW_M = 0.5
 TRAIL_STEPS = 300  # the map shows each robot's last 30 s of positions
+ZOOM_STEPS = 300  # the zoomed error plot shows the last 30 s before the cursor
 FOCUS_ROBOT = 1  # the follower whose inbox and plots the default layout shows
 INBOXES_DEFAULT = (0, FOCUS_ROBOT)  # whose inbox lines are recorded unless told otherwise:
 # every robot's would take ~60 % of the file (~15 MB per 1000 steps at N = 51)
 FLUSH_EVERY_S = 1.0  # wall time between flushes to the file: what a SIGKILL can lose
 MAX_BUFFER_STEPS = 250  # flush after this many buffered steps even within the second
+COMPACT_TIMEOUT_S = 120.0  # `rerun rrd optimize` at the end (~1 s for 25 MB)
 ERROR_NAMES = ["e_x (m)", "e_y (m)", "e_theta (rad)", "|e| (m)"]
 CMD_NAMES = ["v (m/s)", "w (rad/s)"]
 GAIN_NAMES = ["kxp", "kxi", "kxd", "kyp", "kyi", "kyd", "ktp", "kti", "ktd"]
 FITNESS_NAMES = ["BSO best", "BSO mean"]
 MESSAGE_NAMES = ["delivered", "late", "invalid"]
-
-
-@dataclass(frozen=True)
-class TickFrame:
-    """What the recording shows of one tick; arrays indexed by robot id (N rows)."""
-
-    step: int
-    poses: np.ndarray  # (N, 3) ground truth x m, y m, theta rad, before the tick's move
-    role: np.ndarray  # (N,) LEADER, LEFT, RIGHT, NO_SIDE or SILENT
-    target: np.ndarray  # (N,) id followed, -1 none
-    answered: np.ndarray  # (N,) bool: an outbox of this robot was integrated at this tick
-    error: np.ndarray  # (N, 4) true e_x, e_y, e_theta, |e|; NaN when not tracking
-    cmd: np.ndarray  # (N, 2) v m/s, w rad/s as sent
-    gains: np.ndarray  # (N, 9) in use; NaN when none
-    fitness: np.ndarray  # (N, 2) BSO best and mean fitness; NaN when none
-    inbox: list[list[int]]  # per robot: the ids whose broadcast its inbox of this tick carried
-    mean_error_m: float  # over the followers that track someone; NaN if none (swarm.csv)
-    min_separation_m: float
-    untracked: int
-    messages: tuple[int, int, int]  # delivered, late, invalid during this tick
-    ticks_per_s: float  # wall-clock rate of the last few ticks; NaN if unknown
-    epoch: np.ndarray  # (N,) leadership epoch held or relayed by an answering robot, -1 else
-
-
-def tick_frame(step: int, poses: np.ndarray, rows: np.ndarray, inbox: list[list[int]],
-               l_d_m: float, messages: tuple[int, int, int], ticks_per_s: float = math.nan,
-               present: np.ndarray | None = None) -> TickFrame:
-    """The frame of tick `step`: poses before the move; `rows`, the outboxes integrated at
-    it (wire.messages.outbox_rows: id, leader, side, target, v, w, 9 gains, fbest, fmean,
-    epoch).
-
-    True errors are scored exactly as world.runlog.RunLog scores them (eq. 5 on ground
-    truth, for the target and wing each follower reports), so the recording agrees with
-    summary.json and swarm.csv. Raises TypeError/ValueError/IndexError on malformed rows."""
-    n = len(poses)
-    role = np.full(n, SILENT, dtype=np.int64)
-    target = np.full(n, -1, dtype=np.int64)
-    answered = np.zeros(n, dtype=bool)
-    error = np.full((n, 4), math.nan)
-    cmd = np.full((n, 2), math.nan)
-    gains = np.full((n, 9), math.nan)
-    fitness = np.full((n, 2), math.nan)
-    epoch = np.full(n, -1, dtype=np.int64)
-    ids = rows[:, 0].astype(np.int64)
-    answered[ids] = True
-    epoch[ids] = rows[:, 17]
-    cmd[ids], gains[ids], fitness[ids] = rows[:, 4:6], rows[:, 6:15], rows[:, 15:17]
-    errs = []
-    untracked = 0
-    pl = np.asarray(poses).tolist()  # tuples of floats: ~3x faster to index than the array
-    for i, leader, side, tgt in zip(ids.tolist(), rows[:, 1].tolist(), rows[:, 2].tolist(),
-                                    rows[:, 3].astype(np.int64).tolist(), strict=True):
-        if leader:
-            role[i] = LEADER
-            continue
-        role[i] = LEFT if side == 1 else RIGHT if side == -1 else NO_SIDE
-        if 0 <= tgt < n:
-            target[i] = tgt
-        if 0 <= tgt < n and side != 0:
-            ex, ey, eth = metrics.true_error(pl, i, tgt, int(side), l_d_m)  # type: ignore[arg-type]
-            error[i] = (ex, ey, eth, math.hypot(ex, ey))
-            errs.append(math.hypot(ex, ey))
-        else:
-            untracked += 1
-    return TickFrame(step, np.asarray(poses, dtype=float), role, target, answered, error,
-                     cmd, gains, fitness, inbox, float(np.mean(errs)) if errs else math.nan,
-                     min_separation(poses, present), untracked, messages, ticks_per_s, epoch)
-
-
-LEADER_SILENT_TICKS = 5  # a leader missing from this many ticks' outboxes no longer leads
-# (one late outbox in spawn must not log a change of leader)
-
-
-class LeaderLog:
-    """The `events` lines for changes of who leads (elections, split groups), from the
-    frames alone: a robot leads while its outboxes say so; a silent one stops leading after
-    LEADER_SILENT_TICKS ticks without an outbox (the line is then dated the step after its
-    last one). Pure: `update` returns (text, level, step), if anything changed."""
-
-    def __init__(self) -> None:
-        self.last_seen: dict[int, int] = {}  # leader id -> step of its last leader outbox
-        self.epoch: dict[int, int] = {}
-        self.logged: tuple[tuple[int, int], ...] | None = None
-
-    def update(self, f: TickFrame) -> tuple[str, str, int] | None:
-        step = f.step
-        silent = [i for i, k in self.last_seen.items() if f.step - k >= LEADER_SILENT_TICKS]
-        if silent:
-            step = max(self.last_seen[i] for i in silent) + 1
-        for i in [*silent, *(i for i in self.last_seen if f.answered[i])]:  # or stepped down
-            self.last_seen.pop(i, None)
-        lead = np.flatnonzero(f.role == LEADER).tolist()  # role LEADER: it answered
-        for i in lead:
-            self.last_seen[i], self.epoch[i] = f.step, int(f.epoch[i])
-        now = tuple(sorted((i, self.epoch[i]) for i in self.last_seen))
-        if now == self.logged:
-            return None
-        first, self.logged = self.logged is None, now
-        if lead or not silent:
-            step = f.step
-        if not now:
-            return "no robot leads", "WARN", step
-        text = "; ".join(f"robot {i} leads, epoch {e}" for i, e in now)
-        return text, "INFO" if len(now) == 1 or first else "WARN", step
-
-
-def fault_line(ev: Any) -> tuple[str, int | None, str] | None:
-    """(text, step, level) of a fault event (world.faults: {step, kind, ids, detail, fault}),
-    None if `ev` is not one (a world status comes from the bus: anyone may write there)."""
-    from world.faults import describe_event
-
-    if not isinstance(ev, dict) or not isinstance(ev.get("kind"), str) \
-            or not isinstance(ev.get("step"), int) or not isinstance(ev.get("ids"), list) \
-            or not isinstance(ev.get("detail"), dict):
-        return None
-    calm = ev["kind"] in ("resume", "restart") or ev["kind"].endswith("_end")
-    return describe_event(ev), ev["step"], "INFO" if calm else "WARN"
+STEPWISE = ("gains", "fitness")  # per-robot series logged only where they change
 
 
 def package_versions() -> dict[str, str]:
@@ -196,39 +104,61 @@ def config_markdown(config: dict[str, Any]) -> str:
 
 
 def blueprint(inboxes: list[int], focus: int) -> Any:
-    """The layout the viewer opens on: the map large on the left; the swarm error, the
-    focus robot's error and gains, message counts and the event log on the right. The map
-    shows the recorded inbox lines of the leader and the focus robot (the others recorded
-    are hidden: toggle them in the blueprint panel)."""
+    """The layout the viewer opens on: the map (y up, as the world) on the left; on the
+    right the swarm (error and separation; robots following nobody and the leader's id),
+    the focus robot (its error over the last ZOOM_STEPS steps, where the steady state
+    shows, and over the whole run; v and w; its gains and BSO fitness), and the event log.
+    Only the focus robot's series are plotted, so the layout is the same at any N; another
+    robot's are under /robots/<id> (drag one into a plot, or select it). The map shows the
+    recorded inbox lines of the leader and the focus robot (the others recorded are
+    hidden: toggle them in the blueprint panel)."""
     import rerun.blueprint as rrb
 
-    trail = rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
-        "step", start=rrb.TimeRangeBoundary.cursor_relative(seq=-TRAIL_STEPS),
-        end=rrb.TimeRangeBoundary.cursor_relative()))
-    overrides: dict[Any, Any] = {"world/trails": trail}
+    def last(steps: int) -> Any:
+        return rrb.VisibleTimeRanges(rrb.VisibleTimeRange(
+            "step", start=rrb.TimeRangeBoundary.cursor_relative(seq=-steps),
+            end=rrb.TimeRangeBoundary.cursor_relative()))
+
+    overrides: dict[Any, Any] = {"world/trails": last(TRAIL_STEPS)}
     for i in inboxes:
         if i not in (0, focus):
             overrides[f"world/inbox/{i}"] = rrb.EntityBehavior(visible=False)
-    world = rrb.Spatial2DView(origin="/world", name="map", overrides=overrides)
-    plots = rrb.Vertical(
+    world = rrb.Spatial2DView(origin="/", contents="/world/**", name="map (x right, y up, m)",
+                              overrides=overrides)
+    r = f"/robots/{focus}"
+    legend = rrb.PlotLegend(corner="RightTop")
+    swarm = rrb.Horizontal(
         rrb.TimeSeriesView(origin="/swarm", name="swarm: mean error, min separation (m)",
-                           contents=["/swarm/mean_error_m", "/swarm/min_separation_m"]),
+                           contents=["/swarm/mean_error_m", "/swarm/min_separation_m"],
+                           plot_legend=legend),
         rrb.Tabs(
-            rrb.TimeSeriesView(origin=f"/robots/{focus}/error", name=f"robot {focus} error"),
-            rrb.TimeSeriesView(origin=f"/robots/{focus}/cmd", name=f"robot {focus} v, w"),
+            rrb.TimeSeriesView(origin="/swarm", name="following nobody, leader id",
+                               contents=["/swarm/untracked", "/swarm/leader"],
+                               plot_legend=legend),
             rrb.TimeSeriesView(origin="/swarm", name="messages per tick",
-                               contents="/swarm/messages"),
-            rrb.TimeSeriesView(origin="/swarm", name="ticks/s", contents="/swarm/ticks_per_s"),
-        ),
+                               contents="/swarm/messages", plot_legend=legend),
+            rrb.TimeSeriesView(origin="/swarm", name="ticks/s", contents="/swarm/ticks_per_s",
+                               plot_legend=legend)))
+    robot = rrb.Horizontal(
         rrb.Tabs(
-            rrb.TimeSeriesView(origin=f"/robots/{focus}/gains", name=f"robot {focus} gains"),
-            rrb.TimeSeriesView(origin=f"/robots/{focus}/fitness",
-                               name=f"robot {focus} BSO fitness"),
-        ),
-        rrb.Tabs(rrb.TextLogView(origin="/events", name="events"),
-                 rrb.TextDocumentView(origin="/config", name="configuration")),
-        row_shares=[2, 2, 2, 2])
-    return rrb.Blueprint(rrb.Horizontal(world, plots, column_shares=[3, 2]),
+            rrb.TimeSeriesView(origin=f"{r}/error", name=f"robot {focus} error, last "
+                               f"{ZOOM_STEPS} steps", time_ranges=last(ZOOM_STEPS),
+                               plot_legend=legend),
+            rrb.TimeSeriesView(origin=f"{r}/error", name=f"robot {focus} error, whole run",
+                               plot_legend=legend),
+            rrb.TimeSeriesView(origin=f"{r}/cmd", name=f"robot {focus} v, w",
+                               plot_legend=legend)),
+        rrb.Tabs(
+            rrb.TimeSeriesView(origin=f"{r}/gains", name=f"robot {focus} gains",
+                               plot_legend=legend),
+            rrb.TimeSeriesView(origin=f"{r}/fitness", name=f"robot {focus} BSO fitness",
+                               plot_legend=legend)))
+    log = rrb.Tabs(
+        rrb.TextLogView(origin="/events", name="events", columns=rrb.TextLogColumns(
+            timeline_columns=[], text_log_columns=["loglevel", "body"])),
+        rrb.TextDocumentView(origin="/config", name="configuration"))
+    right = rrb.Vertical(swarm, robot, log, row_shares=[2, 3, 2])
+    return rrb.Blueprint(rrb.Horizontal(world, right, column_shares=[11, 9]),
                          rrb.BlueprintPanel(state="collapsed"),
                          rrb.SelectionPanel(state="collapsed"),
                          rrb.TimePanel(state="collapsed", timeline="step"))
@@ -239,11 +169,14 @@ class Recorder:
 
     def __init__(self, path: Path, recording_id: str, config: dict[str, Any], n: int,
                  dt_s: float, route: Iterable[tuple[float, float]], sensor_range_m: float,
-                 inboxes: Iterable[int] | None = INBOXES_DEFAULT, focus: int = FOCUS_ROBOT) -> None:
-        """`inboxes`: the robots whose inbox lines are recorded (None: every robot)."""
+                 inboxes: Iterable[int] | None = INBOXES_DEFAULT, focus: int = FOCUS_ROBOT,
+                 compact: bool = True) -> None:
+        """`inboxes`: the robots whose inbox lines are recorded (None: every robot);
+        `compact`: compact the file as it closes."""
         import rerun as rr
 
         self.rr = rr
+        self.path, self.compact = Path(path), compact
         self.n, self.dt = n, dt_s
         self.inboxes = sorted({i for i in (range(n) if inboxes is None else inboxes)
                                if 0 <= i < n})
@@ -255,23 +188,34 @@ class Recorder:
                                                media_type=rr.MediaType.MARKDOWN), static=True)
         self._static_series()
         self.buf: list[TickFrame] = []
+        self.leader_buf: list[float] = []  # the LeaderLog's leader at each buffered frame
         self.leaders = LeaderLog()
+        self.messages = MessageLog()
         self.faults_logged: set[tuple[Any, ...]] = set()  # each fault event is logged once
         self.inbox_drawn = np.zeros(n, dtype=bool)  # the last row sent has lines
+        self.last_row: dict[str, np.ndarray] = {}  # stepwise series: the row logged last
         self.last_step = 0
         self.frames = 0
         self.last_flush = time.monotonic()
+        self.compaction: dict[str, Any] | None = None  # what `close` did: chunks, bytes, s
 
     def _static_series(self) -> None:
         rr, log = self.rr, self.rec.log
+        log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)  # y up on screen
         log("world/robots", rr.Points2D.from_fields(labels=[str(i) for i in range(self.n)],
-                                                    radii=ROBOT_RADIUS_M), static=True)
+                                                    show_labels=True), static=True)
         log("world/trails", rr.Points2D.from_fields(radii=0.03, colors=(120, 120, 120)),
             static=True)
         log("world/headings", rr.Arrows2D.from_fields(colors=(60, 60, 60)), static=True)
         log("world/follow", rr.Arrows2D.from_fields(colors=(0, 160, 90)), static=True)
         log("world/leader_range", rr.Ellipses2D.from_fields(
             half_sizes=[(self.sensor_range_m, self.sensor_range_m)], colors=(20, 20, 20)),
+            static=True)
+        log("world/strays", rr.Ellipses2D.from_fields(
+            half_sizes=[(STRAY_RING_M, STRAY_RING_M)], colors=tuple(ROLE_RGB[STRAY]),
+            line_radii=rr.Radius.ui_points(2.0)), static=True)
+        log("world/silent", rr.LineStrips2D.from_fields(colors=(120, 60, 0),
+                                                        radii=rr.Radius.ui_points(2.0)),
             static=True)
         for i in self.inboxes:
             log(f"world/inbox/{i}", rr.LineStrips2D.from_fields(colors=(160, 60, 200)),
@@ -281,8 +225,11 @@ class Recorder:
                                 ("gains", GAIN_NAMES), ("fitness", FITNESS_NAMES)):
                 log(f"robots/{i}/{name}", rr.SeriesLines(names=names), static=True)
         log("swarm/messages", rr.SeriesLines(names=MESSAGE_NAMES), static=True)
-        for name in ("mean_error_m", "min_separation_m", "untracked", "ticks_per_s"):
-            log(f"swarm/{name}", rr.SeriesLines(names=[name]), static=True)
+        for name, label in (("mean_error_m", "mean |e| (m)"),
+                            ("min_separation_m", "min separation (m)"),
+                            ("untracked", "robots following nobody"),
+                            ("leader", "leader id"), ("ticks_per_s", "ticks/s")):
+            log(f"swarm/{name}", rr.SeriesLines(names=[label]), static=True)
 
     def _time(self, step: int) -> None:
         self.rec.set_time("step", sequence=step)
@@ -290,10 +237,11 @@ class Recorder:
 
     def event(self, text: str, step: int | None = None, level: str = "INFO") -> None:
         """One line in the `events` log at `step` (default: the latest step recorded).
-        Faults (`fault`), changes of leader (`LeaderLog`) and process changes go through
-        here."""
-        self._time(self.last_step if step is None else step)
-        self.rec.log("events", self.rr.TextLog(text, level=level))
+        Faults (`fault`), changes of leader (`LeaderLog`), late or invalid messages
+        (`MessageLog`) and process changes go through here."""
+        k = self.last_step if step is None else step
+        self._time(k)
+        self.rec.log("events", self.rr.TextLog(event_text(k, text), level=level))
 
     def fault(self, ev: dict[str, Any]) -> bool:
         """Log a fault event at its step, once: the same event may come as a world status
@@ -325,9 +273,11 @@ class Recorder:
         self.buf.append(frame)
         self.frames += 1
         self.last_step = max(self.last_step, frame.step)
-        change = self.leaders.update(frame)
-        if change is not None:
-            self.event(change[0], change[2], change[1])
+        for log in (self.leaders, self.messages):
+            change = log.update(frame)
+            if change is not None:
+                self.event(change[0], change[2], change[1])
+        self.leader_buf.append(self.leaders.leader())
         if len(self.buf) >= MAX_BUFFER_STEPS or \
                 time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
             self.flush()
@@ -344,7 +294,7 @@ class Recorder:
         """Send the buffered frames as columns and flush the file."""
         if self.buf:
             self._send(self.buf)
-            self.buf = []
+            self.buf, self.leader_buf = [], []
         self.rec.flush(timeout_sec=10.0)
         self.last_flush = time.monotonic()
 
@@ -355,15 +305,16 @@ class Recorder:
         poses = np.stack([f.poses for f in frames])  # (T, N, 3)
         xy = poses[:, :, :2].reshape(-1, 2)
         each = [n] * T
-        role = np.stack([f.role for f in frames])
+        role = np.stack([f.role for f in frames]).reshape(-1)
         self._cols("world/robots", steps, rr.Points2D.columns(
-            positions=xy, colors=ROLE_RGB[role.reshape(-1)]).partition(each))
+            positions=xy, colors=ROLE_RGB[role], radii=ROLE_RADIUS_UI[role]).partition(each))
         self._cols("world/trails", steps, rr.Points2D.columns(positions=xy).partition(each))
         heading = HEADING_ARROW_M * np.stack([np.cos(poses[:, :, 2]), np.sin(poses[:, :, 2])],
                                              axis=-1).reshape(-1, 2)
         self._cols("world/headings", steps, rr.Arrows2D.columns(
             origins=xy, vectors=heading).partition(each))
         self._send_follow(frames, steps)
+        self._send_marks(frames, steps)
         self._send_inboxes(frames, steps)
         self._send_swarm(frames, steps)
         self._send_robots(frames, steps)
@@ -390,6 +341,24 @@ class Recorder:
         self._cols("world/leader_range", steps, rr.Ellipses2D.columns(
             centers=np.concatenate(centers)).partition(lead_len))
 
+    def _send_marks(self, frames: list[TickFrame], steps: np.ndarray) -> None:
+        """world/strays: a ring around each robot following nobody; world/silent: a cross
+        over each robot whose outbox is missing (crashed, paused, late): its body."""
+        rings, ring_len, crosses, cross_len = [], [], [], []
+        arms = CROSS_M * np.array([[[-1, -1], [1, 1]], [[-1, 1], [1, -1]]])  # (2, 2, 2)
+        for f in frames:
+            stray = f.poses[f.role == STRAY, :2]
+            rings.append(stray)
+            ring_len.append(len(stray))
+            dead = f.poses[f.role == SILENT, :2]
+            crosses.append((dead[:, None, None, :] + arms[None]).reshape(-1, 2, 2))
+            cross_len.append(2 * len(dead))
+        rr = self.rr
+        self._cols("world/strays", steps, rr.Ellipses2D.columns(
+            centers=np.concatenate(rings)).partition(ring_len))
+        self._cols("world/silent", steps, rr.LineStrips2D.columns(
+            strips=np.concatenate(crosses)).partition(cross_len))
+
     def _send_inboxes(self, frames: list[TickFrame], steps: np.ndarray) -> None:
         """world/inbox/<i>: a line from robot i to each robot its inbox detected."""
         for i in self.inboxes:
@@ -407,12 +376,20 @@ class Recorder:
             self._cols(f"world/inbox/{i}", steps, self.rr.LineStrips2D.columns(
                 strips=np.concatenate(strips)).partition(lengths))
 
+    def _stepwise(self, entity: str, steps: np.ndarray, values: np.ndarray) -> None:
+        """Log a piecewise-constant series only where it changes (recframe.changes)."""
+        keep = changes(values, self.last_row.get(entity))
+        self.last_row[entity] = values[-1]
+        self._cols(entity, steps[keep], self.rr.Scalars.columns(scalars=values[keep]))
+
     def _send_swarm(self, frames: list[TickFrame], steps: np.ndarray) -> None:
         S = self.rr.Scalars.columns
         self._cols("swarm/mean_error_m", steps, S(scalars=[f.mean_error_m for f in frames]))
         self._cols("swarm/min_separation_m", steps,
                    S(scalars=[f.min_separation_m for f in frames]))
-        self._cols("swarm/untracked", steps, S(scalars=[float(f.untracked) for f in frames]))
+        self._stepwise("swarm/untracked", steps,
+                       np.array([[f.untracked] for f in frames], dtype=float))
+        self._stepwise("swarm/leader", steps, np.array(self.leader_buf, dtype=float)[:, None])
         self._cols("swarm/messages", steps,
                    S(scalars=np.array([f.messages for f in frames], dtype=float)))
         self._cols("swarm/ticks_per_s", steps, S(scalars=[f.ticks_per_s for f in frames]))
@@ -433,29 +410,63 @@ class Recorder:
                 v = values[rows, i]
                 if np.isnan(v).all() and leading[rows, i].all():
                     continue  # a leader has no error, gains or fitness
-                self._cols(f"robots/{i}/{name}", steps[rows], S(scalars=v))
+                entity = f"robots/{i}/{name}"
+                if name in STEPWISE:
+                    self._stepwise(entity, steps[rows], v)
+                else:
+                    self._cols(entity, steps[rows], S(scalars=v))
 
     def close(self, text: str, summary: dict[str, Any] | None = None) -> None:
-        """Last frames, the summary's events, the end line; write the footer."""
+        """Last frames, the summary's events, the lines explaining the end and the end
+        line (WARN or ERROR when the run went wrong); write the footer, then compact."""
         self.flush()
+        level = "INFO"
         if summary is not None:
             self.events_from_summary(summary)
-        self.event(text)
+            for line, lvl in end_lines(summary):
+                self.event(line, level=lvl)
+            level = end_level(summary)
+        self.event(text, level=level)
         self.rec.flush(timeout_sec=10.0)
         self.rec.disconnect()
+        if self.compact:
+            self.compaction = compact(self.path)
 
 
-def end_line(summary: dict[str, Any]) -> str:
-    """The `events` line that ends a run, from its summary."""
-    err = summary.get("mean_error_m")
-    sep = summary.get("min_separation_m")
-    tps = (summary.get("timing") or {}).get("steps_per_s")
-    word = "interrupted" if summary.get("interrupted") else "end"
-    return (f"{word}: {summary.get('steps')} steps, mean error "
-            f"{'-' if err is None else f'{err:.4f}'} m, convergence step "
-            f"{summary.get('convergence_step')}, min separation "
-            f"{'-' if sep is None else f'{sep:.3f}'} m, valid V {summary.get('valid_v')}"
-            + ("" if tps is None else f", {tps:.0f} ticks/s"))
+def event_text(step: int, text: str) -> str:
+    """An event line as logged: its step first, in the text itself (the viewer sizes a
+    step column to the first rows it shows and cuts off longer steps)."""
+    return f"#{step}  {text}"
+
+
+def rerun_binary() -> str:
+    """The `rerun` command-line tool shipped with rerun-sdk (rerun_cli/rerun)."""
+    import rerun_cli  # type: ignore[import-untyped]
+
+    exe = Path(rerun_cli.__file__).parent / "rerun"
+    return str(exe) if exe.exists() else "rerun"
+
+
+def compact(path: Path, timeout_s: float = COMPACT_TIMEOUT_S) -> dict[str, Any]:
+    """Compact a closed .rrd in place as `rerun rrd optimize` does (chunks of the size the
+    viewer wants), through a temporary file and an atomic rename: a kill during it leaves
+    the whole original. On failure the original stays and the reason is returned."""
+    tmp = path.with_name(path.name + ".compacting")
+    t0 = time.monotonic()
+    before = path.stat().st_size
+    try:
+        p = subprocess.run([rerun_binary(), "rrd", "optimize", str(path), "-o", str(tmp)],
+                           capture_output=True, text=True, timeout=timeout_s)
+        if p.returncode != 0 or not tmp.exists():
+            raise RuntimeError((p.stderr or p.stdout).strip()[-300:])
+        os.replace(tmp, path)
+    except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        tmp.unlink(missing_ok=True)
+        print(f"recording: compaction of {path} failed, left as written: {exc}",
+              file=sys.stderr)
+        return {"ok": False, "reason": str(exc)}
+    return {"ok": True, "bytes_before": before, "bytes_after": path.stat().st_size,
+            "seconds": time.monotonic() - t0}
 
 
 def recording_config(spec: Any, mode: str, command_line: str | None,
