@@ -155,7 +155,9 @@ def blueprint(inboxes: list[int], focus: int) -> Any:
                                plot_legend=legend)))
     log = rrb.Tabs(
         rrb.TextLogView(origin="/events", name="events", columns=rrb.TextLogColumns(
-            timeline_columns=[], text_log_columns=["loglevel", "body"])),
+            timeline_columns=[rrb.encodings.TimelineColumn(t, visible=False)
+                              for t in ("step", "sim_time")],
+            text_log_columns=["loglevel", "body"])),
         rrb.TextDocumentView(origin="/config", name="configuration"))
     right = rrb.Vertical(swarm, robot, log, row_shares=[2, 3, 2])
     return rrb.Blueprint(rrb.Horizontal(world, right, column_shares=[11, 9]),
@@ -211,8 +213,7 @@ class Recorder:
         log("world/leader_range", rr.Ellipses2D.from_fields(
             half_sizes=[(self.sensor_range_m, self.sensor_range_m)], colors=(20, 20, 20)),
             static=True)
-        log("world/strays", rr.Ellipses2D.from_fields(
-            half_sizes=[(STRAY_RING_M, STRAY_RING_M)], colors=tuple(ROLE_RGB[STRAY]),
+        log("world/strays", rr.Ellipses2D.from_fields(colors=tuple(ROLE_RGB[STRAY]),
             line_radii=rr.Radius.ui_points(2.0)), static=True)
         log("world/silent", rr.LineStrips2D.from_fields(colors=(120, 60, 0),
                                                         radii=rr.Radius.ui_points(2.0)),
@@ -347,15 +348,16 @@ class Recorder:
         rings, ring_len, crosses, cross_len = [], [], [], []
         arms = CROSS_M * np.array([[[-1, -1], [1, 1]], [[-1, 1], [1, -1]]])  # (2, 2, 2)
         for f in frames:
-            stray = f.poses[f.role == STRAY, :2]
+            stray = f.poses[f.role == STRAY, :2]  # half_sizes per ring: they set the count
             rings.append(stray)
             ring_len.append(len(stray))
             dead = f.poses[f.role == SILENT, :2]
             crosses.append((dead[:, None, None, :] + arms[None]).reshape(-1, 2, 2))
             cross_len.append(2 * len(dead))
         rr = self.rr
+        centers = np.concatenate(rings)
         self._cols("world/strays", steps, rr.Ellipses2D.columns(
-            centers=np.concatenate(rings)).partition(ring_len))
+            centers=centers, half_sizes=np.full_like(centers, STRAY_RING_M)).partition(ring_len))
         self._cols("world/silent", steps, rr.LineStrips2D.columns(
             strips=np.concatenate(crosses)).partition(cross_len))
 
