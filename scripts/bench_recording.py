@@ -1,11 +1,19 @@
-"""What recording costs: lockstep ticks/s with and without the recorder, and .rrd sizes.
+"""What recording costs and what it gives: ticks/s with and without the recorder, and the
+files' chunks, bytes per 1000 steps and full-load time in the web viewer.
 
-Measured in one run, interleaved (without, with, without, with, ...) so both columns see the
-same machine state, and compared as ratios. `launcher spawn` at N = 21 and 51 (the issue's
-target: recording costs under 15 %), plus the in-process engine for reference. Writes the
-section between the bench markers of docs/recording.md and docs/recording_bench.json.
+Two parts, `launcher spawn` in lockstep, seed 1:
 
-    python scripts/bench_recording.py [--sizes 21,51] [--repeats 3] [--out docs]
+- overhead (N = 21 and 201 by default): runs without and with recording, interleaved
+  (without, with, without, with, ...) so both columns see the same machine state, compared
+  as medians;
+- files (N = 11, 51 and 201): one recorded run each; `rerun rrd stats` gives the chunks and
+  whether it warns of excess chunks; scripts/screenshot_viewer.py the time until the web
+  viewer holds the whole recording (when chromium is installed).
+
+Writes the section between the bench markers of docs/recording.md and
+docs/recording_bench.json.
+
+    python scripts/bench_recording.py [--overhead 21,201] [--files 11,51,201] [--repeats 2]
 """
 
 from __future__ import annotations
@@ -13,123 +21,128 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
-TICKS = {5: 1000, 21: 600, 51: 300, 101: 150}
+STEPS = {11: 600, 21: 600, 51: 1500, 201: 100}  # overhead runs and files
+FILE_STEPS = {11: 600, 51: 1500, 201: 300}
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
+HERE = Path(__file__).parent
 
 
-def recorder_ms_per_tick(rrd: Path) -> float | None:
-    """The recorder's own CPU per tick, from the event it logs as it ends."""
-    from rerun.chunk import RrdReader
-
-    for ch in RrdReader(str(rrd)).stream().filter(content="/events"):
-        for text in ch.to_record_batch().column("TextLog:text").to_pylist():
-            t = text[0] if isinstance(text, list) else text
-            if t.startswith("recorder:") and "ms a tick" in t:
-                return float(t.split("(")[1].split()[0])
-    return None
-
-
-CPU_MS: list[float] = []  # recorder CPU per tick of the spawn runs, in order
+def spawn(n: int, steps: int, record: bool, out: Path) -> dict[str, Any]:
+    """The summary of one `launcher spawn` run into `out`."""
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
+                        "--steps", str(steps), "--out", str(out), "--quiet",
+                        *([] if record else ["--no-record"])],
+                       capture_output=True, text=True, timeout=1800)
+    if p.returncode not in (0, 1):  # 1: the run ended but the V is not valid, say
+        raise RuntimeError(f"spawn --n {n} failed ({p.returncode}): {p.stderr[-500:]}")
+    return dict(json.loads((out / "summary.json").read_text()))
 
 
-def spawn(n: int, steps: int, record: bool) -> tuple[float, int]:
-    """(lockstep ticks/s, bytes of run.rrd) of one `launcher spawn` run."""
-    with tempfile.TemporaryDirectory() as tmp:
-        p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
-                            "--steps", str(steps), "--out", tmp, "--quiet",
-                            *([] if record else ["--no-record"])],
-                           capture_output=True, text=True, timeout=900)
-        if p.returncode != 0:
-            raise RuntimeError(f"spawn --n {n} failed ({p.returncode}): {p.stderr[-500:]}")
-        s = json.loads((Path(tmp) / "summary.json").read_text())
-        rrd = Path(tmp) / "run.rrd"
-        if record:
-            CPU_MS.append(recorder_ms_per_tick(rrd) or float("nan"))
-        return s["timing"]["steps_per_s"], rrd.stat().st_size if rrd.exists() else 0
-
-
-def inprocess(n: int, steps: int, record: bool) -> tuple[float, int]:
-    from launcher.engine import run_inprocess
-    from model.spec import spec_for
-
-    with tempfile.TemporaryDirectory() as tmp:
-        s = run_inprocess(spec_for(n, steps, 1, record=record), Path(tmp))
-        rrd = Path(tmp) / "run.rrd"
-        return s["timing"]["steps_per_s"], rrd.stat().st_size if rrd.exists() else 0
-
-
-def measure(run, n: int, steps: int, repeats: int) -> dict:  # type: ignore[no-untyped-def,type-arg]
-    off, on, size = [], [], 0
-    CPU_MS.clear()
+def overhead(n: int, repeats: int) -> dict[str, Any]:
+    steps = STEPS.get(n, 200)
+    off, on = [], []
     for _ in range(repeats):
-        off.append(run(n, steps, False)[0])
-        tps, size = run(n, steps, True)
-        on.append(tps)
+        for record, col in ((False, off), (True, on)):
+            with tempfile.TemporaryDirectory() as tmp:
+                col.append(spawn(n, steps, record, Path(tmp))["timing"]["steps_per_s"])
     row = {"n": n, "steps": steps, "off": statistics.median(off), "on": statistics.median(on),
-           "off_all": off, "on_all": on, "rrd_bytes": size,
-           "mb_per_1000_steps": size / 1e6 * 1000 / steps}
+           "off_all": off, "on_all": on}
     row["cost"] = 1.0 - row["on"] / row["off"]
-    row["recorder_cpu_ms_per_tick"] = statistics.median(CPU_MS) if CPU_MS else None
     return row
+
+
+def rrd_stats(rrd: Path) -> tuple[int, bool]:
+    """(chunks, whether `rerun rrd stats` warns that the recording is unoptimized)."""
+    p = subprocess.run(["rerun", "rrd", "stats", str(rrd)], capture_output=True, text=True,
+                       timeout=300)
+    out = p.stdout + p.stderr
+    line = next(x for x in out.splitlines() if x.startswith("num_chunks ="))
+    return int("".join(c for c in line.split("=")[1] if c.isdigit())), "unoptimized" in out
+
+
+def load_time(rrd: Path, png: Path) -> float | None:
+    """Seconds until the web viewer holds the whole recording (None: no browser)."""
+    if not (shutil.which("chromium") or shutil.which("chromium-browser")):
+        return None
+    p = subprocess.run([sys.executable, str(HERE / "screenshot_viewer.py"), str(rrd),
+                        str(png)], capture_output=True, text=True, timeout=900)
+    lines = [x for x in p.stdout.splitlines() if x.startswith("{")]
+    return json.loads(lines[-1])["load_s"] if lines else None
+
+
+def file_row(n: int, pngs: Path | None) -> dict[str, Any]:
+    steps = FILE_STEPS.get(n, 300)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        s = spawn(n, steps, True, out)
+        rrd = out / "run.rrd"
+        chunks, warned = rrd_stats(rrd)
+        size = rrd.stat().st_size
+        png = (pngs or out) / f"bench_n{n}.png"
+        load = load_time(rrd, png)
+    return {"n": n, "steps": steps, "rrd_bytes": size, "chunks": chunks,
+            "excess_warning": warned, "mb_per_1000_steps": size / 1e6 * 1000 / steps,
+            "load_s": load, "ticks_per_s": s["timing"]["steps_per_s"]}
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="21,51")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--overhead", default="21,201")
+    ap.add_argument("--files", default="11,51,201")
+    ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("docs"))
+    ap.add_argument("--pngs", type=Path, default=None, help="keep the viewer captures here")
     a = ap.parse_args(argv)
-    rows: dict[str, list[dict]] = {"spawn": [], "inprocess": []}  # type: ignore[type-arg]
     load = [os.getloadavg()[0]]
-    for n in [int(x) for x in a.sizes.split(",")]:
-        for mode, run in (("spawn", spawn), ("inprocess", inprocess)):
-            r = measure(run, n, TICKS.get(n, 200), a.repeats)
-            rows[mode].append(r)
-            print(f"{mode} N={n}: {r['off']:.0f} ticks/s without, {r['on']:.0f} with "
-                  f"(cost {100 * r['cost']:.1f} %), {r['mb_per_1000_steps']:.1f} MB per 1000 "
-                  "steps", flush=True)
-            load.append(os.getloadavg()[0])
+    rows: dict[str, list[dict[str, Any]]] = {"overhead": [], "files": []}
+    for n in [int(x) for x in a.overhead.split(",") if x]:
+        rows["overhead"].append(r := overhead(n, a.repeats))
+        print(f"overhead N={n}: {r['off']:.1f} ticks/s without, {r['on']:.1f} with "
+              f"(cost {100 * r['cost']:.1f} %)", flush=True)
+        load.append(os.getloadavg()[0])
+    for n in [int(x) for x in a.files.split(",") if x]:
+        rows["files"].append(r := file_row(n, a.pngs))
+        print(f"file N={n}: {r['chunks']} chunks, {r['mb_per_1000_steps']:.1f} MB per 1000 "
+              f"steps, load {r['load_s']} s", flush=True)
+        load.append(os.getloadavg()[0])
     write(a.out, rows, a.repeats, load)
     return 0
 
 
-def write(out: Path, rows: dict, repeats: int, load: list[float]) -> None:  # type: ignore[type-arg]
-    sys.path.insert(0, str(Path(__file__).parent))
+def write(out: Path, rows: dict[str, list[dict[str, Any]]], repeats: int,
+          load: list[float]) -> None:
+    sys.path.insert(0, str(HERE))
     from bench import machine
 
     lines = [BEGIN, "",
-             f"Machine: {machine()}. Generated by `python scripts/bench_recording.py`: "
-             f"medians of {repeats} interleaved runs each (lockstep, seed 1, the default "
-             "inbox lines of robots 0 and 1). Load average (1 min) during the runs: "
-             f"{min(load):.1f} to {max(load):.1f} on {os.cpu_count()} cores.", "",
-             "| engine | N | steps | ticks/s without | ticks/s with | cost | recorder CPU "
-             "per tick | its share of the machine | .rrd MB per 1000 steps |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for mode, label in (("spawn", "`launcher spawn`"), ("inprocess", "`launcher simulate`")):
-        for r in rows[mode]:
-            cpu = r["recorder_cpu_ms_per_tick"]
-            share = None if cpu is None else cpu / 1e3 * r["on"] / (os.cpu_count() or 1)
-            lines.append(f"| {label} | {r['n']} | {r['steps']} | {r['off']:.0f} | "
-                         f"{r['on']:.0f} | {100 * r['cost']:.1f} % | "
-                         f"{'-' if cpu is None else f'{cpu:.2f} ms'} | "
-                         f"{'-' if share is None else f'{100 * share:.1f} %'} | "
-                         f"{r['mb_per_1000_steps']:.1f} |")
+             f"Machine: {machine()}. Generated by `python scripts/bench_recording.py` "
+             "(`launcher spawn`, lockstep, seed 1, the default inbox lines of robots 0 and 1). "
+             f"Load average (1 min) during the runs: {min(load):.1f} to {max(load):.1f} on "
+             f"{os.cpu_count()} cores (the machine is shared).", "",
+             "| N | steps | chunks (`rerun rrd stats`) | excess-chunk warning | MB per 1000 "
+             "steps | full load in the web viewer |", "|---|---|---|---|---|---|"]
+    for r in rows["files"]:
+        load_s = "-" if r["load_s"] is None else f"{r['load_s']:.0f} s"
+        lines.append(f"| {r['n']} | {r['steps']} | {r['chunks']} | "
+                     f"{'yes' if r['excess_warning'] else 'no'} | "
+                     f"{r['mb_per_1000_steps']:.1f} | {load_s} |")
+    lines += ["", f"Recording overhead, medians of {repeats} interleaved runs each:", "",
+              "| N | steps | ticks/s without | ticks/s with | cost |", "|---|---|---|---|---|"]
+    for r in rows["overhead"]:
+        lines.append(f"| {r['n']} | {r['steps']} | {r['off']:.1f} | {r['on']:.1f} | "
+                     f"{100 * r['cost']:.1f} % |")
     lines += ["", "Every run: " + "; ".join(
-        f"{mode} N = {r['n']} without {', '.join(f'{x:.0f}' for x in r['off_all'])}, with "
-        f"{', '.join(f'{x:.0f}' for x in r['on_all'])}" for mode in rows for r in rows[mode])
-        + " ticks/s.", "",
-        "Recorder CPU per tick: what the recorder process spends recording (decoding "
-        "`world/tick`, building frames, sending columns, flushing; its start-up imports "
-        "excluded), as it reports in its last event; its share of the machine is that times "
-        "the ticks/s, over the cores. On this shared machine the ticks/s of two runs of one "
-        "configuration differ by more than the cost measured, so the share is the steadier "
-        "figure.", "", END]
+        f"N = {r['n']} without {', '.join(f'{x:.1f}' for x in r['off_all'])}, with "
+        f"{', '.join(f'{x:.1f}' for x in r['on_all'])}" for r in rows["overhead"])
+        + " ticks/s.", "", END]
     doc = out / "recording.md"
     text = doc.read_text() if doc.exists() else f"{BEGIN}\n{END}\n"
     head, _, rest = text.partition(BEGIN)
