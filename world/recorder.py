@@ -246,7 +246,8 @@ def _follow(cfg: RecorderConfig, rec: Any, l_d_m: float, stop: threading.Event) 
             try:
                 f.handle(*q.get(timeout=IDLE_POLL_S))
             except queue.Empty:
-                if rec.buf and time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
+                if (rec.buf or rec.robot_buf) and \
+                        time.monotonic() - rec.last_flush > FLUSH_EVERY_S:
                     rec.flush()
         while True:  # what is still queued
             try:

@@ -67,6 +67,8 @@ INBOXES_DEFAULT = (0, FOCUS_ROBOT)  # whose inbox lines are recorded unless told
 # every robot's would take ~60 % of the file (~15 MB per 1000 steps at N = 51)
 FLUSH_EVERY_S = 1.0  # wall time between flushes to the file: what a SIGKILL can lose
 MAX_BUFFER_STEPS = 250  # flush after this many buffered steps even within the second
+ROBOT_BATCH_STEPS = 100  # the per-robot series go out in batches of this many steps,
+ROBOT_EVERY_S = 10.0  # or after this long: what a SIGKILL can lose of them
 COMPACT_TIMEOUT_S = 120.0  # `rerun rrd optimize` at the end (~1 s for 25 MB)
 ERROR_NAMES = ["e_x (m)", "e_y (m)", "e_theta (rad)", "|e| (m)"]
 CMD_NAMES = ["v (m/s)", "w (rad/s)"]
@@ -190,6 +192,8 @@ class Recorder:
                                                media_type=rr.MediaType.MARKDOWN), static=True)
         self._static_series()
         self.buf: list[TickFrame] = []
+        self.robot_buf: list[TickFrame] = []  # sent to the map, not yet to the robot series
+        self.last_robots = time.monotonic()
         self.leader_buf: list[float] = []  # the LeaderLog's leader at each buffered frame
         self.leaders = LeaderLog()
         self.messages = MessageLog()
@@ -291,11 +295,21 @@ class Recorder:
         self.rec.log("world/route", self.rr.LineStrips2D([start + self.route],
                                                          colors=(230, 180, 0), radii=0.04))
 
-    def flush(self) -> None:
-        """Send the buffered frames as columns and flush the file."""
+    def flush(self, robots: bool = False) -> None:
+        """Send the buffered frames as columns and flush the file. The per-robot series
+        (4 entities a robot) wait for ROBOT_BATCH_STEPS steps or ROBOT_EVERY_S seconds
+        (or `robots`): sent every second, a slow run (N = 201: ~6 ticks/s) would make one
+        small chunk per robot series per second, mostly chunk overhead."""
         if self.buf:
             self._send(self.buf)
+            self.robot_buf += self.buf
             self.buf, self.leader_buf = [], []
+        now = time.monotonic()
+        if self.robot_buf and (robots or len(self.robot_buf) >= ROBOT_BATCH_STEPS
+                               or now - self.last_robots >= ROBOT_EVERY_S):
+            frames = self.robot_buf
+            self._send_robots(frames, np.array([f.step for f in frames], dtype=np.int64))
+            self.robot_buf, self.last_robots = [], now
         self.rec.flush(timeout_sec=10.0)
         self.last_flush = time.monotonic()
 
@@ -318,7 +332,6 @@ class Recorder:
         self._send_marks(frames, steps)
         self._send_inboxes(frames, steps)
         self._send_swarm(frames, steps)
-        self._send_robots(frames, steps)
 
     def _cols(self, entity: str, steps: np.ndarray, columns: Any) -> None:
         rr = self.rr
@@ -421,7 +434,7 @@ class Recorder:
     def close(self, text: str, summary: dict[str, Any] | None = None) -> None:
         """Last frames, the summary's events, the lines explaining the end and the end
         line (WARN or ERROR when the run went wrong); write the footer, then compact."""
-        self.flush()
+        self.flush(robots=True)
         level = "INFO"
         if summary is not None:
             self.events_from_summary(summary)
