@@ -1,15 +1,16 @@
-"""A PNG of the Rerun web viewer showing a recording (docs/recording.png), headless.
+"""A PNG of the Rerun web viewer showing a recording (docs/recording_n51.png), headless.
 
 Serves RUN.rrd with `rerun --web-viewer` on loopback, opens it in headless Chromium
 (software rendering) and waits until the viewer holds the whole recording: it captures the
 page every POLL_S seconds (Chrome DevTools protocol, a minimal websocket client) and stops
-once the picture below the top bar has not changed for STABLE_S seconds. While data still
-streams in, the time cursor (which follows the latest data), the plots and the map move,
-so a still picture is the end of the run, loaded. Prints the load time (navigation to the
+once the top bar no longer shows the viewer's latency figure (shown while data streams in)
+and the picture below it has not changed for STABLE_S seconds: while data arrives, the
+time cursor (which follows the latest data), the plots and the map move, and a pause in
+the stream alone is not taken for the end. Prints the load time (navigation to the
 first still capture) and saves the last capture. Needs `chromium` (Debian: apt-get install
 chromium) and Pillow (to crop and scale).
 
-    python scripts/screenshot_viewer.py RUN_DIR/run.rrd docs/recording.png [--timeout 300]
+    python scripts/screenshot_viewer.py RUN_DIR/run.rrd docs/recording_n51.png --width 1200
 """
 
 from __future__ import annotations
@@ -147,6 +148,19 @@ def still(png: bytes) -> bytes:
     return im.crop((0, TOP_BAR_PX, im.width, im.height)).tobytes()
 
 
+LATENCY_BOX = (215, 6, 520, 34)  # top bar, right of "Software rasterizer": "99.0 s latency"
+# shows there while data still streams in
+
+
+def streaming(png: bytes) -> bool:
+    """Whether the top bar shows the viewer's latency figure (data still arriving)."""
+    from PIL import Image
+
+    box = Image.open(BytesIO(png)).convert("L").crop(LATENCY_BOX)
+    lo, hi = box.getextrema()  # type: ignore[misc]
+    return bool(hi - lo > 60)
+
+
 def wait_loaded(ws: WebSocket, t0: float, timeout_s: float) -> tuple[bytes, float | None]:
     """(the last capture, seconds from navigation to the first capture of the still run);
     None if the picture never held still within the timeout."""
@@ -155,7 +169,9 @@ def wait_loaded(ws: WebSocket, t0: float, timeout_s: float) -> tuple[bytes, floa
         t = time.monotonic()
         png = base64.b64decode(ws.call("Page.captureScreenshot", format="png")["data"])
         key = still(png)
-        if key != last:
+        if streaming(png):
+            last, since = b"", None
+        elif key != last:
             last, since = key, t
         elif since is not None and t - since >= STABLE_S:
             return png, since - t0
@@ -169,7 +185,7 @@ def save(png: bytes, out: Path, width: int | None) -> None:
     im = Image.open(BytesIO(png)).convert("RGB")
     if width and im.width > width:
         im = im.resize((width, round(im.height * width / im.width)), Image.LANCZOS)
-    im.save(out, optimize=True)
+    im.quantize(192, method=Image.Quantize.MEDIANCUT).save(out, optimize=True)  # small
 
 
 def main(argv: list[str] | None = None) -> int:
