@@ -385,10 +385,10 @@ def cmd_router(args: argparse.Namespace) -> int:
     from wire.proc import stop_event
     from wire.zsession import open_session, router_config
 
-    host, _, port = args.listen.removeprefix("tcp/").rpartition(":")
     stop = stop_event()
-    s = open_session(router_config(host, int(port)))
-    print(f"launcher: router listening on {args.listen}", file=sys.stderr, flush=True)
+    s = open_session(router_config(args.listen, args.connect))
+    meshed = f", meshed with {', '.join(args.connect)}" if args.connect else ""
+    print(f"launcher: router listening on {args.listen}{meshed}", file=sys.stderr, flush=True)
     while not stop.is_set():
         time.sleep(0.2)
     s.close()
@@ -560,6 +560,9 @@ def build_parser() -> argparse.ArgumentParser:
     fx.set_defaults(func=cmd_faults)
     rt = sub.add_parser("router", help="a standalone Zenoh router (instead of zenohd)")
     rt.add_argument("--listen", type=_endpoint, required=True, help="tcp/HOST:PORT")
+    rt.add_argument("--connect", type=_endpoint, action="append", default=[],
+                    metavar="tcp/HOST:PORT", help="another host's router to mesh with "
+                    "(repeatable; router to router, Zenoh routes between them)")
     rt.set_defaults(func=cmd_router)
     vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")
     vw.add_argument("dir", type=Path, help="a run's output folder, or an .rrd file")

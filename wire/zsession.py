@@ -8,6 +8,7 @@ limit applies to every message.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,13 +24,15 @@ def _common(cfg: Any) -> None:
     cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
 
 
-def router_config(host: str = "127.0.0.1", port: int = 0) -> Any:
+def router_config(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = ()) -> Any:
+    """A router listening on `listen`; with `connect`, meshed with the routers there
+    (router to router, Zenoh's own link-state routing: docs/protocol.md)."""
     import zenoh
 
     cfg = zenoh.Config()
     cfg.insert_json5("mode", '"router"')
-    cfg.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:{port}"]))
-    cfg.insert_json5("connect/endpoints", "[]")
+    cfg.insert_json5("listen/endpoints", json.dumps([listen]))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
     cfg.insert_json5("adminspace/enabled", "true")  # to read back the port bound
     _common(cfg)
     return cfg
