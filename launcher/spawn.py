@@ -22,10 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from launcher.busauth import RunCredentials
 from launcher.progress import Progress
 from launcher.supervision import ChildEvent, ChildMachine, ChildState, Phase, next_phase
 from model.spec import RunSpec
+from wire import access
 
+ACL_ENV = "BSO_BUS_ACL"  # "off": no access control (benchmarks only: docs/security.md)
 STOP_GRACE_S = 5.0
 RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
 
@@ -192,13 +195,19 @@ class Supervisor:
         self.spec_path = cfg.out / "spec.json"
         self.progress: dict[str, Any] | None = None  # the world's last progress status
         self.failed: str | None = None  # the world's "failed" reason
+        self.creds = RunCredentials(self.run_id, cfg.spec.n)
 
     def to(self, phase: Phase) -> None:
         self.phase = next_phase(self.phase, phase)
 
-    def _common_args(self, endpoint: str) -> list[str]:
+    def _bus(self, who: str) -> list[str]:
+        """How a child finds the bus: the path of its private client config (endpoint and
+        credentials, launcher/busauth.py), never the credentials themselves."""
+        return ["--zenoh-config", str(self.creds.client_file(who))]
+
+    def _common_args(self, who: str) -> list[str]:
         """A child's identity on the bus and the run's spec: never a re-spelled option."""
-        return ["--spec", str(self.spec_path), "--run", self.run_id, "--connect", endpoint]
+        return ["--spec", str(self.spec_path), "--run", self.run_id, *self._bus(who)]
 
     def _start(self, role: str, rid: int | None, argv: list[str], stdin: int | None = None,
                pass_fds: tuple[int, ...] = ()) -> Child:
@@ -210,9 +219,9 @@ class Supervisor:
         self.children.append(ch)
         return ch
 
-    def start_all(self, endpoint: str) -> None:
+    def start_all(self) -> None:
         c, spec = self.cfg, self.cfg.spec
-        world = ["world.node", *self._common_args(endpoint), "--out", str(c.out),
+        world = ["world.node", *self._common_args(access.WORLD), "--out", str(c.out),
                  "--parent-pid", str(os.getpid())]
         if spec.record.enabled:
             world += ["--wait-recorder"]
@@ -229,14 +238,16 @@ class Supervisor:
             self.faultctl.world_started()
             env = {**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"}
             bad = self.faultctl.start_badactor(
-                ["--run", self.run_id, "--connect", endpoint, "--parent-pid", str(os.getpid())],
+                ["--run", self.run_id, *self._bus(access.BADACTOR), "--parent-pid",
+                 str(os.getpid())],
                 env)
             if bad is not None:
                 self.children.append(Child("badactor", None, bad))
         # end faults
         if spec.record.enabled:
-            self._start_recorder(endpoint)
-        robot_args = {i: ["--id", str(i), *self._common_args(endpoint)] for i in range(spec.n)}
+            self._start_recorder()
+        robot_args = {i: ["--id", str(i), *self._common_args(access.robot_user(i))]
+                      for i in range(spec.n)}
         self.robot_args = robot_args
         if not spec.processes.zygote:
             for i, argv in robot_args.items():
@@ -288,10 +299,10 @@ class Supervisor:
 
     # --- recording (docs/recording.md): the recorder process and its event channel ---
 
-    def _start_recorder(self, endpoint: str) -> None:
+    def _start_recorder(self) -> None:
         c = self.cfg
         self.recorder = self._start("recorder", None, [
-            "world.recorder", *self._common_args(endpoint), "--out", str(c.out / "run.rrd"),
+            "world.recorder", *self._common_args(access.RECORDER), "--out", str(c.out / "run.rrd"),
             "--command-line", c.command_line or "(library)", "--control-stdin",
             "--parent-pid", str(os.getpid())], stdin=subprocess.PIPE)
 
@@ -399,7 +410,7 @@ def _put_status(sup: Supervisor, data: bytes) -> None:
 def spawn(cfg: SpawnConfig) -> int:
     """Run it all; returns the exit code of `launcher spawn` (0 only for a whole run)."""
     from wire import keys
-    from wire.zsession import bound_endpoint, open_session, router_config
+    from wire.zsession import RouterSecurity, bound_endpoint, open_session, router_config
 
     def interrupt(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -412,15 +423,22 @@ def spawn(cfg: SpawnConfig) -> int:
     sup = Supervisor(cfg)
     cfg.out.mkdir(parents=True, exist_ok=True)
     spec.save(sup.spec_path)
-    router = open_session(router_config())
-    endpoint = bound_endpoint(router)
+    acl = None if os.environ.get(ACL_ENV) == "off" else \
+        access.acl_config(sup.run_id, access.roster(spec.n))
+    try:
+        router = open_session(router_config(
+            security=RouterSecurity(users_file=sup.creds.users_file, acl=acl)))
+    except BaseException:
+        sup.creds.close()
+        raise
+    sup.creds.write_clients(bound_endpoint(router))
     sub = router.declare_subscriber(
         keys.world_status(sup.run_id), lambda s: _put_status(sup, s.payload.to_bytes()))
     bar = Progress(spec.steps, "spawn", enabled=False if cfg.quiet else None)
     interrupted = False
     t0 = time.monotonic()
     try:
-        sup.start_all(endpoint)
+        sup.start_all()
         sup.to(Phase.RUNNING)
         _watch(sup, cfg, bar, t0)
     except KeyboardInterrupt:
@@ -443,6 +461,7 @@ def spawn(cfg: SpawnConfig) -> int:
         sup.to(Phase.DONE)
         sub.undeclare()
         router.close()
+        sup.creds.close()
     return _finish(sup, cfg, world_rc, interrupted, time.monotonic() - t0)
 
 

@@ -157,6 +157,6 @@ def test_bench_mesh_against_one_router(tmp_path: Path) -> None:
                 spec = replace(spec, processes=replace(spec.processes, noop=True)).check()
             for mesh in (False, True):
                 s = run_layout(hosts, spec, tmp_path / f"b{len(rows)}", mesh=mesh)
-                rows.append((noop, mesh, s["steps_per_s"]))
+                rows.append((noop, mesh, s["timing"]["steps_per_s"]))
     for noop, mesh, rate in rows:
         print(f"BENCH noop={noop} mesh={mesh} ticks/s={rate:.1f}")

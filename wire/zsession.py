@@ -2,13 +2,19 @@
 
 Scouting (multicast and gossip) is always off, so two runs on one machine never meet and a
 client only ever talks to the endpoint it was given. Shared memory is off so the receive-size
-limit applies to every message.
+limit applies to every message. A run's bus admits only its own processes
+(docs/security.md): the router takes a usrpwd dictionary, an access-control table
+(wire/access.py) and, across hosts, mutual TLS (`RouterSecurity`); a client finds its
+credentials in its private Zenoh config file (`client_json`, passed by path as
+`--zenoh-config`, never on a command line).
 """
 
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +30,36 @@ def _common(cfg: Any) -> None:
     cfg.insert_json5("transport/link/tx/lease", str(LEASE_MS))
 
 
-def router_config(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = ()) -> Any:
+@dataclass(frozen=True)
+class TlsFiles:
+    """PEM files of one TLS identity (launcher/pki.py): the run's CA, a certificate whose
+    common name is the identity (wire/access.py), its private key."""
+
+    ca: Path
+    cert: Path
+    key: Path
+
+    def config(self) -> dict[str, Any]:
+        """transport/link/tls: verify the peer against the CA, show our certificate both
+        when listening and when connecting (mutual TLS: the router reads the client's CN)."""
+        return {"root_ca_certificate": str(self.ca), "enable_mtls": True,
+                "listen_certificate": str(self.cert), "listen_private_key": str(self.key),
+                "connect_certificate": str(self.cert), "connect_private_key": str(self.key),
+                "verify_name_on_connect": True}
+
+
+@dataclass(frozen=True)
+class RouterSecurity:
+    """What a run's router enforces: usrpwd logins (a `user:password` file), the ACL
+    (wire/access.acl_config; None: off) and mutual TLS (None: plain tcp)."""
+
+    users_file: Path | None = None
+    acl: dict[str, Any] | None = None
+    tls: TlsFiles | None = None
+
+
+def router_config(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = (),
+                  security: RouterSecurity | None = None) -> Any:
     """A router listening on `listen`; with `connect`, meshed with the routers there
     (router to router, Zenoh's own link-state routing: docs/protocol.md)."""
     import zenoh
@@ -35,7 +70,39 @@ def router_config(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = ()) 
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
     cfg.insert_json5("adminspace/enabled", "true")  # to read back the port bound
     _common(cfg)
+    sec = security or RouterSecurity()
+    if sec.users_file is not None:
+        cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(sec.users_file)))
+    if sec.tls is not None:
+        cfg.insert_json5("transport/link/tls", json.dumps(sec.tls.config()))
+    if sec.acl is not None:
+        cfg.insert_json5("access_control", json.dumps(sec.acl))
     return cfg
+
+
+def client_json(connect: str, login: tuple[str, str] | None = None,
+                tls: TlsFiles | None = None) -> str:
+    """The Zenoh config file of one client of a run: its endpoint, its usrpwd login and/or
+    its TLS identity. Write it with `write_private`; pass its path as --zenoh-config."""
+    cfg: dict[str, Any] = {"mode": "client", "connect": {"endpoints": [connect]},
+                           "listen": {"endpoints": []}}
+    transport: dict[str, Any] = {}
+    if login is not None:
+        transport["auth"] = {"usrpwd": {"user": login[0], "password": login[1]}}
+    if tls is not None:
+        transport["link"] = {"tls": tls.config()}
+    if transport:
+        cfg["transport"] = transport
+    return json.dumps(cfg, indent=1) + "\n"
+
+
+def write_private(path: Path, text: str) -> Path:
+    """Write a secret file readable by its owner only (mode 0600, created new: an existing
+    file, perhaps planted by someone else, is an error)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    return path
 
 
 def client_config(connect: str | None = None, config_file: Path | None = None) -> Any:

@@ -1,0 +1,41 @@
+"""Per-run credentials of `launcher spawn` (docs/security.md).
+
+Fresh for every run: a random password per process identity (wire/access.py roster), kept
+in a run-private directory (mode 0700, under $TMPDIR) as files of mode 0600: the router's
+`user:password` dictionary and one Zenoh client config per identity, whose PATH a child gets
+as `--zenoh-config` (a password never appears on a command line or in an environment, both
+readable in /proc). The directory is removed when the run ends.
+"""
+
+from __future__ import annotations
+
+import secrets
+import shutil
+import tempfile
+from pathlib import Path
+
+from wire.access import roster
+from wire.zsession import client_json, write_private
+
+PASSWORD_BYTES = 24  # 192 bits, url-safe text (no ':', which separates user and password)
+
+
+class RunCredentials:
+    def __init__(self, run: str, n: int) -> None:
+        self.dir = Path(tempfile.mkdtemp(prefix=f"bso-{run}-"))  # mode 0700
+        self.passwords = {who: secrets.token_urlsafe(PASSWORD_BYTES) for who in roster(n)}
+        self.users_file = write_private(self.dir / "users.txt", "".join(
+            f"{who}:{pw}\n" for who, pw in self.passwords.items()))
+        self.files: dict[str, Path] = {}
+
+    def write_clients(self, endpoint: str) -> None:
+        """One client config per identity, towards the router at `endpoint`."""
+        for who, pw in self.passwords.items():
+            self.files[who] = write_private(self.dir / f"{who}.json5",
+                                            client_json(endpoint, (who, pw)))
+
+    def client_file(self, who: str) -> Path:
+        return self.files[who]
+
+    def close(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
