@@ -1,0 +1,150 @@
+"""A run's bus admits only its own processes (docs/security.md): attacks by outside
+processes on a real `launcher spawn` run are refused or deliver nothing, and the run's
+summary is the one of the same run without them. With access control switched off
+(BSO_BUS_ACL=off, the benchmark switch) the same attacks bite: the test can fail."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pytest
+from bus import stop, wait_until
+from golden_runs import normalise
+
+from wire.access import acl_config, roster
+
+pytestmark = pytest.mark.timeout(300)
+
+HERE = Path(__file__).resolve().parent
+ATTACKS = ["nocreds", "wrongpw", "crossput", "readinbox", "forgedone", "forgetoken", "admin"]
+RUN = ("--n", "5", "--steps", "1500", "--seed", "2", "--quiet", "--no-record")
+
+
+def run_dir_of(pid: int) -> Path | None:
+    """The run-private directory of the launcher with this pid, once its files are there."""
+    for d in Path(tempfile.gettempdir()).glob(f"bso-r{pid}*"):
+        if (d / "robot-1.json5").exists() and (d / "badactor.json5").exists():
+            return d
+    return None
+
+
+def spawn_run(out: Path, attacks: list[str], acl: bool = True,
+              probe: Any = None) -> tuple[int, dict[str, Any], dict[str, dict[str, Any]]]:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1", **({} if acl else {"BSO_BUS_ACL": "off"})}
+    launcher = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", *RUN, "--out",
+                                 str(out)], env=env, stdin=subprocess.DEVNULL)
+    procs = []
+    try:
+        found: list[Path] = []
+        wait_until(lambda: bool(found.append(d) if (d := run_dir_of(launcher.pid)) else 0)
+                   or bool(found), 60, "the run's credentials")
+        rdir = found[0]
+        run = rdir.name.removeprefix("bso-").split("-")[0]
+        if probe is not None:
+            probe(rdir, launcher.pid)
+        procs = [subprocess.Popen([sys.executable, str(HERE / "attacker.py"), a,
+                                   str(rdir / "robot-1.json5"), run], stdout=subprocess.PIPE,
+                                  text=True) for a in attacks]
+        reports = {}
+        for a, p in zip(attacks, procs, strict=True):
+            o, _ = p.communicate(timeout=120)
+            reports[a] = json.loads(o.strip().splitlines()[-1])
+        rc = launcher.wait(timeout=240)
+        assert not rdir.exists()  # the credentials go with the run
+    finally:
+        stop([*procs, launcher])
+    return rc, json.loads((out / "summary.json").read_text()), reports
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    rc, s, _ = spawn_run(tmp_path_factory.mktemp("base") / "o", [])
+    assert rc == 0
+    return s
+
+
+def test_every_attack_refused_and_the_run_unchanged(baseline: dict[str, Any],
+                                                    tmp_path: Path) -> None:
+    rc, s, rep = spawn_run(tmp_path / "o", ATTACKS)
+    for a in ("nocreds", "wrongpw"):  # no session at all
+        assert not rep[a]["opened"] and "ZError" in rep[a]["error"], rep[a]
+    for a in ATTACKS[2:]:  # a stolen robot login: it connects, and it was during the run
+        assert rep[a]["opened"] and rep[a]["error"] is None, rep[a]
+    assert rep["crossput"]["sent"] > 10 and rep["forgedone"]["sent"] == 5
+    assert rep["readinbox"]["received"] == 0  # another robot's inbox: nothing
+    assert rep["forgetoken"]["sent"] == 5 and rep["forgetoken"]["received"] == 0
+    assert rep["admin"]["replies"] == 0  # the router's admin space: closed
+    assert rc == 0 and s["end"]["ok"]  # the forged "done" sent nobody home
+    m = s["messages"]
+    assert m["duplicate"] == m["invalid"] == m["late"] == m["missed"] == 0
+    assert normalise(s) == normalise(baseline)
+    assert not [e for e in s["liveliness_events"] if e.get("event") == "down"
+                and e.get("tick", 0) < s["steps"] - 1]  # no forged token came and went
+
+
+def test_without_access_control_the_attacks_bite(tmp_path: Path) -> None:
+    """(A forged "done" bites too, sending every robot home: tests/test_faults.py showed it
+    before access control; it would end this run before the others show.)"""
+    _, s, rep = spawn_run(tmp_path / "o", ["crossput", "readinbox", "forgetoken", "admin"],
+                          acl=False)
+    assert rep["readinbox"]["received"] > 0 and rep["admin"]["replies"] > 0
+    m = s["messages"]
+    assert m["duplicate"] + m["late"] > 0  # the spoofed outboxes reached the world
+    assert rep["forgetoken"]["received"] == 10  # 5 forged tokens, each up and down
+
+
+def test_credentials_are_private_and_never_on_a_command_line(tmp_path: Path) -> None:
+    def probe(rdir: Path, pid: int) -> None:
+        assert stat.S_IMODE(rdir.stat().st_mode) == 0o700
+        secrets = []
+        for f in rdir.iterdir():
+            assert stat.S_IMODE(f.stat().st_mode) == 0o600, f
+        for line in (rdir / "users.txt").read_text().splitlines():
+            secrets.append(line.split(":", 1)[1])
+        assert len(secrets) == len(roster(5))
+        wait_until(lambda: len(children(pid)) >= 7, 60, "the run's processes")
+        for child in children(pid):
+            for part in ("cmdline", "environ"):
+                try:
+                    text = Path(f"/proc/{child}/{part}").read_bytes().decode(errors="replace")
+                except OSError:
+                    continue
+                assert not any(pw in text for pw in secrets), (child, part)
+
+    rc, _, _ = spawn_run(tmp_path / "o", [], probe=probe)
+    assert rc == 0
+
+
+def children(pid: int) -> list[int]:
+    """Every descendant of `pid` (robots are grandchildren, via the zygote)."""
+    parent = {}
+    for st in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent[int(st.parent.name)] = int(st.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p]
+        out += kids
+        todo += kids
+    return out
+
+
+def test_acl_is_default_deny_and_names_every_identity() -> None:
+    acl = acl_config("R", roster(3))
+    assert acl["enabled"] and acl["default_permission"] == "deny"
+    assert {s["usernames"][0] for s in acl["subjects"]} == set(roster(3))
+    robot1 = [r for r in acl["rules"] if r["id"].startswith("robot-1-")]
+    puts = [k for r in robot1 if r["flows"] == ["ingress"] and "put" in r["messages"]
+            for k in r["key_exprs"]]
+    assert puts == ["bso/R/robot/1/out"]
+    assert not any("@" in k for r in acl["rules"] for k in r["key_exprs"])
