@@ -1,14 +1,17 @@
 """A bad actor: a process on the run's bus that sends hostile messages (docs/faults.md).
 
-It is an ordinary Zenoh client with no special rights, like any process that can reach the
-router. The launcher starts it with the run and, when the world reaches a `badactor`
+It is an authenticated client of the run with a robot-like identity of its own, `badactor`
+(wire/access.py): it may subscribe to world/status and nothing else, and tries to exceed
+that; the router's access control refuses the rest (docs/security.md, docs/faults.md). The
+launcher starts it with the run and, when the world reaches a `badactor`
 fault's step, writes the fault event to its stdin; it then sends a burst and reports what it
 sent as one JSON line on stdout. Modes:
 
 - malformed: `count` undecodable, wrong-schema, non-finite or oversized messages, half on
   the target's outbox key, half on its inbox key;
 - spoof: for the next `count` inboxes of the target it sees (it subscribes to the target's
-  inbox key: nothing stops it), a well-formed outbox on the target's key, at once: the target
+  inbox key; the router refuses that, so it sees none and gives up after SPOOF_WAIT_S), a
+  well-formed outbox on the target's key, at once: the target
   drives at full speed in a circle and claims to lead, with a top leadership epoch and a
   freshness stamp (lseq) no real leader reaches;
 - inbox: `count` forged inboxes on the target's inbox key, with a tick far in the future;
@@ -41,6 +44,7 @@ GARBAGE = [
                            "tel": {}})),
     b"\x91" * 300_000,  # oversized
 ]
+SPOOF_WAIT_S = 2.0  # no inbox of the target this long: the subscription was refused
 FAR_TICK = 2**40  # a forged inbox this far ahead makes later real ones look stale
 FAKE_LSEQ = 2**61  # a leader freshness stamp beyond any real leader's seq
 # an epoch above any real one, with room below the wire's maximum (2**31): robots that count
@@ -116,7 +120,7 @@ class BadActor:
             ticks: list[int] = []
             while len(ticks) < count:
                 try:
-                    _, data = self.inboxes.get(timeout=10.0)
+                    _, data = self.inboxes.get(timeout=SPOOF_WAIT_S)
                 except queue.Empty:
                     break
                 try:

@@ -375,7 +375,7 @@ def test_scenario_distributed_equals_inprocess(tmp_path: Path) -> None:
         ("crash", last["ids"][0])]
     old7, new7 = robot_procs(s, 7)
     assert old7["signal"] == "SIGKILL" and new7["restart"] and new7["exit_code"] == 0
-    assert s["messages"]["invalid"] == 10  # the malformed burst on robot 3's outbox key
+    assert s["messages"]["invalid"] == 0  # the malformed burst: refused at the router
     from test_recording import events, leader_changes
 
     from world.faults import describe_event
@@ -464,52 +464,51 @@ def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
     assert all(len(leaders_at(k)) == 1 for k in range(heal["election_step"], steps))
 
 
-def test_bad_actor_powers_lockstep(tmp_path: Path) -> None:
-    """Malformed messages are counted and dropped; spoofed outboxes on a robot's key are
-    caught as duplicates (not prevented); forged statuses cannot make the launcher signal
-    anything, but a forged "done" does stop the robots (keys are not authenticated), and
-    the launcher then calls the run a failure: exit 1, the robots named."""
+def test_bad_actor_is_refused_by_the_router(tmp_path: Path) -> None:
+    """An authenticated robot-like identity exceeding its rights (docs/faults.md): malformed
+    messages on a robot's keys, spoofed outboxes (it cannot even see the inbox to answer),
+    forged statuses: the router's access control drops all of it. The run completes, every
+    robot to the end, with the trajectories of the in-process engine (where the bad actor is
+    logged only). Before access control the spoofs won races and a forged "done" sent the
+    robots home (exit 1)."""
     scen = tmp_path / "b.toml"
     scen.write_text('[[fault]]\nkind = "badactor"\nmode = "malformed"\ntarget = 1\ncount = 20\n'
                     'step = 100\n[[fault]]\nkind = "badactor"\nmode = "spoof"\ntarget = 2\n'
                     'count = 30\nstep = 200\n[[fault]]\nkind = "badactor"\nmode = "status"\n'
                     'target = 0\ncount = 1\nstep = 450\n')
-    rc, s, err = spawn(tmp_path / "o", "--n", "5", "--steps", "600", "--seed", "2",
+    rc, s, err = spawn(tmp_path / "o", "--n", "5", "--steps", "1200", "--seed", "2",
                        "--scenario", str(scen))
-    assert rc == 1 and "left the bus during the run" in err, err
-    assert s["end"]["ok"] is False and s["steps"] == 600
-    assert len(s["unexpected_exits"]) == 5
+    assert rc == 0, err
+    assert s["end"]["ok"] is True and s["steps"] == 1200 and s["unexpected_exits"] == []
     reports = {r["mode"]: r for r in s["badactor"]}
     assert set(reports) == {"malformed", "spoof", "status"}
+    assert sum(reports["malformed"]["sent"].values()) == 20  # it tried
+    assert reports["spoof"]["ticks"] == []  # it never saw robot 2's inbox
+    assert sum(reports["status"]["sent"].values()) == 5
     m = s["messages"]
-    on_out = sum(v for k, v in reports["malformed"]["sent"].items() if k.endswith("/out"))
-    assert on_out == 10 and m["invalid"] == on_out
-    assert len(reports["spoof"]["ticks"]) == 30
-    # each spoofed tick: one outbox too many (a duplicate, or late if the world had already
-    # integrated the tick); robots leaving on the forged "done" may add a late one or two
-    assert m["duplicate"] >= 1 and 30 <= m["duplicate"] + m["late"] <= 35
-    assert set(m["duplicate_by_robot"]) <= {"2"}
-    # it wins the race in practice (it answers in microseconds): robot 2 "leads" for ticks
-    assert any(2 in ids for _, ids in s["leaders_over_time"])
-    assert not any("signal" in a for a in s["fault_actions"])  # forged "fault": ignored
-    assert not any(p.get("signal") == "SIGKILL" for p in s["processes"])
+    assert m["invalid"] == m["duplicate"] == m["late"] == m["missed"] == 0
+    assert m["delivered"] == 5 * 1200  # nobody went home on the forged "done"
+    assert not any("signal" in a for a in s["fault_actions"])
     assert all(p.get("exit_code") == 0 for p in s["processes"] if p["role"] == "robot")
-    assert m["delivered"] < 5 * 600  # the forged "done" sent the robots home early
+    ref = run_inprocess(spec_for(5, 1200, 2, faults=load_scenario(scen)), None)
+    assert s["final_poses"] == ref["final_poses"]
+    assert s["leaders_over_time"] == ref["leaders_over_time"]
 
 
-def test_bad_actor_forged_inbox_silences_a_robot(tmp_path: Path) -> None:
-    """A forged inbox with a far-future tick: the robot drops every later real inbox as
-    stale (real-time mode, so the world does not wait for it)."""
+def test_bad_actor_forged_inbox_is_refused(tmp_path: Path) -> None:
+    """A forged inbox with a far-future tick on robot 2's inbox key used to silence it (it
+    dropped every later real inbox as stale); the router now refuses the put, and robot 2
+    answers to the end (real-time mode, as before)."""
     scen = tmp_path / "b.toml"
     scen.write_text('[[fault]]\nkind = "badactor"\nmode = "inbox"\ntarget = 2\ncount = 1\n'
                     'step = 40\n')
     rc, s, err = spawn(tmp_path / "o", "--n", "3", "--steps", "200", "--rate", "50",
                        "--scenario", str(scen))
     assert rc == 0, err
+    assert [sum(r["sent"].values()) for r in s["badactor"]] == [1]  # it tried
     rows = _rows(tmp_path / "o" / "robots.csv")
-    last = max(int(r["step"]) for r in rows if r["id"] == "2")
-    assert 40 <= last < 60  # robot 2 said nothing after the forged inbox
-    assert max(int(r["step"]) for r in rows if r["id"] == "1") == 199
+    for rid in ("1", "2"):
+        assert max(int(r["step"]) for r in rows if r["id"] == rid) == 199
 
 
 def test_fault_suite_writes_a_table_and_plots(tmp_path: Path) -> None:
