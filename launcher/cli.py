@@ -311,10 +311,50 @@ def _ids(text: str) -> list[int]:
     return out
 
 
-def _bus_args(args: argparse.Namespace) -> list[str]:
+def _bus_args(args: argparse.Namespace, who: str = "") -> list[str]:
+    """How process `who` (wire/access.py identity) finds the bus: the user's Zenoh config,
+    a private client config with its TLS identity (--pki), or the plain endpoint."""
     if args.zenoh_config is not None:
         return ["--zenoh-config", str(args.zenoh_config)]
+    if getattr(args, "pki", None) is not None:
+        import atexit
+        import shutil
+        import tempfile
+
+        from launcher.pki import tls_files
+        from wire.zsession import client_json, write_private
+
+        if not hasattr(args, "_private"):
+            args._private = Path(tempfile.mkdtemp(prefix="bso-bus-"))  # mode 0700
+            atexit.register(shutil.rmtree, args._private, True)
+        try:
+            tls = tls_files(args.pki, who)
+        except FileNotFoundError as exc:
+            _fail(f"--pki: {exc}")
+        path = write_private(args._private / f"{who}.json5", client_json(args.connect, tls=tls))
+        return ["--zenoh-config", str(path)]
     return ["--connect", args.connect]
+
+
+LOOPBACK = ("127.", "localhost", "[::1]")
+
+
+def _check_transport(args: argparse.Namespace, *endpoints: str) -> None:
+    """Across hosts the bus is mutual TLS (--pki DIR, tls/ endpoints); plain tcp beyond this
+    machine needs --insecure (docs/security.md). One line and exit 2 otherwise."""
+    if getattr(args, "zenoh_config", None) is not None:
+        return
+    for ep in endpoints:
+        proto, _, addr = ep.partition("/")
+        if args.pki is not None and proto != "tls":
+            _fail(f"--pki needs tls/ endpoints, got {ep}")
+        if args.pki is None and proto == "tls":
+            _fail(f"{ep}: tls needs --pki DIR (launcher pki makes one)")
+        if proto == "tcp" and not addr.startswith(LOOPBACK) and not args.insecure:
+            _fail(f"{ep}: plain tcp across hosts is unauthenticated; give --pki DIR "
+                  "(mutual TLS) or --insecure")
+    if args.pki is not None and args.insecure:
+        _fail("give --pki DIR or --insecure, not both")
 
 
 def _saved_spec(args: argparse.Namespace, command: str) -> tuple[RunSpec, Path, Path]:
@@ -331,8 +371,9 @@ def cmd_world(args: argparse.Namespace) -> int:
     """The world process alone (docs/protocol.md); process faults act in the world only."""
     from world import node
 
+    _check_transport(args, *([args.connect] if args.connect else []))
     spec, out, path = _saved_spec(args, "world")
-    argv = ["--spec", str(path), "--run", args.run, *_bus_args(args), "--out", str(out),
+    argv = ["--spec", str(path), "--run", args.run, *_bus_args(args, "world"), "--out", str(out),
             "--ready-timeout", str(args.ready_timeout)]
     if args.wait_recorder:
         argv += ["--wait-recorder"]
@@ -343,8 +384,10 @@ def cmd_record(args: argparse.Namespace) -> int:
     """The recorder alone, on a router, for a run spread over machines (docs/recording.md)."""
     from world import recorder
 
+    _check_transport(args, *([args.connect] if args.connect else []))
     spec, out, path = _saved_spec(args, "record")
-    return recorder.main(["--spec", str(path), "--run", args.run, *_bus_args(args), "--out",
+    return recorder.main(["--spec", str(path), "--run", args.run, *_bus_args(args, "recorder"),
+                          "--out",
                           str(out / "run.rrd"), "--command-line", _command_line()])
 
 
@@ -354,6 +397,7 @@ def cmd_robots(args: argparse.Namespace) -> int:
     import os
     import subprocess
 
+    _check_transport(args, *([args.connect] if args.connect else []))
     try:
         spec = RunSpec.load(args.spec)
     except SpecError as exc:
@@ -364,7 +408,8 @@ def cmd_robots(args: argparse.Namespace) -> int:
     procs = []
     for i in args.ids:
         argv = [sys.executable, "-m", "agents.node", "--id", str(i), "--spec", str(args.spec),
-                "--run", args.run, *_bus_args(args), "--parent-pid", str(os.getpid())]
+                "--run", args.run, *_bus_args(args, f"robot-{i}"), "--parent-pid",
+                str(os.getpid())]
         procs.append(subprocess.Popen(argv, stdin=subprocess.DEVNULL))
     try:
         codes = [p.wait() for p in procs]
@@ -378,6 +423,26 @@ def cmd_robots(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _host(text: str) -> tuple[str, str]:
+    name, sep, addr = text.partition("=")
+    if not sep or not name.replace("-", "").isalnum() or not addr:
+        raise argparse.ArgumentTypeError(f"--host must look like NAME=ADDR, got {text!r}")
+    return name, addr
+
+
+def cmd_pki(args: argparse.Namespace) -> int:
+    from launcher.pki import make_pki
+
+    if (args.dir / "ca.key").exists() or (args.dir.exists() and not args.dir.is_dir()):
+        _fail(f"{args.dir} already holds a PKI (or is a file): choose a new folder")
+    try:
+        made = make_pki(args.dir, args.n, dict(args.host))
+    except OSError as exc:
+        _fail(f"{args.dir}: {exc.strerror or exc}")
+    print(f"launcher: CA and {len(made)} certificates in {args.dir}/ (ca.key stays here)")
+    return 0
+
+
 def cmd_router(args: argparse.Namespace) -> int:
     """A standalone Zenoh router (no zenohd needed) for runs across machines."""
     import time
@@ -385,8 +450,24 @@ def cmd_router(args: argparse.Namespace) -> int:
     from wire.proc import stop_event
     from wire.zsession import open_session, router_config
 
+    _check_transport(args, args.listen, *args.connect)
+    security = None
+    if args.pki is not None:
+        from launcher.pki import routers_in, tls_files
+        from wire.access import acl_config, roster
+        from wire.zsession import RouterSecurity
+
+        if args.name is None or args.run is None or args.spec is None:
+            _fail("--pki needs --name NAME (its certificate router-NAME), --run and --spec")
+        try:
+            spec = RunSpec.load(args.spec)
+            tls = tls_files(args.pki, f"router-{args.name}")
+        except (SpecError, FileNotFoundError) as exc:
+            _fail(str(exc))
+        acl = acl_config(args.run, roster(spec.n), routers_in(args.pki), by="cert_common_names")
+        security = RouterSecurity(acl=acl, tls=tls)
     stop = stop_event()
-    s = open_session(router_config(args.listen, args.connect))
+    s = open_session(router_config(args.listen, args.connect, security))
     meshed = f", meshed with {', '.join(args.connect)}" if args.connect else ""
     print(f"launcher: router listening on {args.listen}{meshed}", file=sys.stderr, flush=True)
     while not stop.is_set():
@@ -396,10 +477,22 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def _endpoint(text: str) -> str:
-    host, sep, port = text.removeprefix("tcp/").rpartition(":")
-    if not text.startswith("tcp/") or not sep or not host or not port.isdigit():
-        raise argparse.ArgumentTypeError(f"endpoint must look like tcp/HOST:PORT, got {text!r}")
+    proto, _, rest = text.partition("/")
+    host, sep, port = rest.rpartition(":")
+    if proto not in ("tcp", "tls") or not sep or not host or not port.isdigit():
+        raise argparse.ArgumentTypeError(f"endpoint must look like tcp/HOST:PORT or "
+                                         f"tls/HOST:PORT, got {text!r}")
     return text
+
+
+def _add_security_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--pki", type=Path, default=None, metavar="DIR",
+                   help="mutual TLS with the certificates of `launcher pki DIR` (tls/ "
+                   "endpoints; docs/security.md)")
+    g.add_argument("--insecure", action="store_true",
+                   help="allow plain tcp beyond this machine: no authentication, no access "
+                   "control")
 
 
 def _add_bus_options(p: argparse.ArgumentParser) -> None:
@@ -408,6 +501,7 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--connect", type=_endpoint,
                    help="Zenoh router endpoint, e.g. tcp/10.0.0.5:7447")
     g.add_argument("--zenoh-config", type=Path, help="a standard Zenoh JSON5 config file")
+    _add_security_options(p)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -563,6 +657,19 @@ def build_parser() -> argparse.ArgumentParser:
     rt.add_argument("--connect", type=_endpoint, action="append", default=[],
                     metavar="tcp/HOST:PORT", help="another host's router to mesh with "
                     "(repeatable; router to router, Zenoh routes between them)")
+    rt.add_argument("--name", default=None, help="with --pki: this host's name (its "
+                    "certificate router-NAME)")
+    rt.add_argument("--run", default=None, help="with --pki: the run whose ACL it enforces")
+    rt.add_argument("--spec", type=Path, default=None, help="with --pki: the run's spec.json")
+    _add_security_options(rt)
+    pk = sub.add_parser("pki", help="a CA and one certificate per process and host of a run "
+                        "across machines (mutual TLS, docs/security.md)")
+    pk.add_argument("dir", type=Path)
+    pk.add_argument("--n", type=_positive_int("--n", 1, MAX_ROBOTS), required=True)
+    pk.add_argument("--host", action="append", default=[], type=_host, required=True,
+                    metavar="NAME=ADDR", help="a host whose router gets a certificate "
+                    "(repeatable), ADDR as the others reach it")
+    pk.set_defaults(func=cmd_pki)
     rt.set_defaults(func=cmd_router)
     vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")
     vw.add_argument("dir", type=Path, help="a run's output folder, or an .rrd file")

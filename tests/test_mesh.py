@@ -97,14 +97,17 @@ def thirds(n: int) -> list[str]:
 
 
 def run_layout(hosts: list[tuple[str, str]], spec: RunSpec, out: Path, mesh: bool,
-               bus: Any = None) -> dict[str, Any]:
+               bus: Any = None, proto: str = "tcp") -> dict[str, Any]:
     """The world on hosts[0], robots in thirds on hosts[1:]; with `mesh` each host has its
     own router (robot routers connect to every router before them), else only hosts[0]
     has one and every robot connects to it. `bus(k, role)`: the security options of the
     process `role` (router, world, robots) on host k."""
     bus = bus or (lambda k, role: ())
-    eps = [f"tcp/{addr}:{PORT}" for _, addr in hosts]
+    eps = [f"{proto}/{addr}:{PORT}" for _, addr in hosts]
     routed = hosts if mesh else hosts[:1]
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "run-spec.json"
+    spec.save(path)
     procs = []
     try:
         for k, (ns, _) in enumerate(routed):
@@ -113,9 +116,6 @@ def run_layout(hosts: list[tuple[str, str]], spec: RunSpec, out: Path, mesh: boo
                                *bus(k, "router")))
         for ns, _ in routed:
             wait_until(lambda ns=ns: listening(ns, PORT), 30, f"the router in {ns}")
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / "run-spec.json"
-        spec.save(path)
         world = in_ns(hosts[0][0], "world", "--run", "mesh", "--connect", eps[0], "--spec",
                       str(path), "--out", str(out), "--quiet", *bus(0, "world"))
         procs.append(world)
@@ -134,11 +134,28 @@ def run_layout(hosts: list[tuple[str, str]], spec: RunSpec, out: Path, mesh: boo
     return dict(json.loads((out / "summary.json").read_text()))
 
 
+def insecure(k: int, role: str) -> tuple[str, ...]:
+    return ("--insecure",)
+
+
 def test_meshed_routers_four_hosts(tmp_path: Path) -> None:
+    """Mutual TLS between every process and its host's router and between routers (the
+    default across hosts), the routers' ACL from the roster, subjects by common name."""
     n, steps = 51, 150
     spec = spec_for(n, steps, 4)
+    pki = tmp_path / "pki"
     with lan(4) as hosts:
-        s = run_layout(hosts, spec, tmp_path / "mesh", mesh=True)
+        subprocess.run([sys.executable, "-m", "launcher.cli", "pki", str(pki), "--n", str(n),
+                        *(a for k, (_, addr) in enumerate(hosts)
+                          for a in ("--host", f"h{k}={addr}"))], check=True)
+        spec_file = tmp_path / "mesh" / "run-spec.json"
+
+        def tls(k: int, role: str) -> tuple[str, ...]:
+            extra = ("--name", f"h{k}", "--run", "mesh", "--spec", str(spec_file)) \
+                if role == "router" else ()
+            return ("--pki", str(pki), *extra)
+
+        s = run_layout(hosts, spec, tmp_path / "mesh", mesh=True, bus=tls, proto="tls")
     assert s["messages"]["delivered"] == n * steps
     assert s["messages"]["missed"] == 0
     ref = run_inprocess(spec, None)
@@ -156,7 +173,7 @@ def test_bench_mesh_against_one_router(tmp_path: Path) -> None:
                 from dataclasses import replace
                 spec = replace(spec, processes=replace(spec.processes, noop=True)).check()
             for mesh in (False, True):
-                s = run_layout(hosts, spec, tmp_path / f"b{len(rows)}", mesh=mesh)
+                s = run_layout(hosts, spec, tmp_path / f"b{len(rows)}", mesh=mesh, bus=insecure)
                 rows.append((noop, mesh, s["timing"]["steps_per_s"]))
     for noop, mesh, rate in rows:
         print(f"BENCH noop={noop} mesh={mesh} ticks/s={rate:.1f}")

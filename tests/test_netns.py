@@ -68,15 +68,15 @@ def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> 
     a, b, host = two_hosts
     ep = f"tcp/{host}:7447"
     n, steps = 5, 300
-    procs = [in_ns(a, "router", "--listen", ep)]
+    procs = [in_ns(a, "router", "--listen", ep, "--insecure")]
     try:
         wait_until(lambda: listening(a, 7447), 30, "the router to listen")
         spec = tmp_path / "run-spec.json"  # one spec file, copied to every host
         spec_for(n, steps, 4).save(spec)
         procs.append(in_ns(a, "world", "--run", "ns", "--connect", ep, "--spec", str(spec),
-                           "--out", str(tmp_path), "--quiet"))
+                           "--out", str(tmp_path), "--quiet", "--insecure"))
         procs.append(in_ns(b, "robots", "--run", "ns", "--connect", ep, "--ids",
-                           f"0-{n - 1}", "--spec", str(spec)))
+                           f"0-{n - 1}", "--spec", str(spec), "--insecure"))
         assert procs[1].wait(timeout=120) == 0
         assert procs[2].wait(timeout=30) == 0
     finally:

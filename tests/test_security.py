@@ -148,3 +148,36 @@ def test_acl_is_default_deny_and_names_every_identity() -> None:
             for k in r["key_exprs"]]
     assert puts == ["bso/R/robot/1/out"]
     assert not any("@" in k for r in acl["rules"] for k in r["key_exprs"])
+
+
+@pytest.mark.parametrize(("argv", "says"), [
+    (["router", "--listen", "tcp/10.1.2.3:7447"], "--insecure"),
+    (["router", "--listen", "tls/10.1.2.3:7447"], "tls needs --pki"),
+    (["robots", "--run", "r", "--connect", "tcp/10.1.2.3:7447", "--spec", "x.json",
+      "--ids", "0"], "--insecure"),
+    (["world", "--run", "r", "--connect", "tls/10.1.2.3:7447", "--pki", "nowhere", "--n",
+      "3"], "nowhere/ca.pem is missing"),
+    (["router", "--listen", "tls/10.1.2.3:7447", "--pki", "p"], "--pki needs --name"),
+    (["pki", "PKIDIR", "--n", "3", "--host", "nope"], "--host must look like NAME=ADDR"),
+])
+def test_transport_options_are_checked(argv: list[str], says: str, tmp_path: Path) -> None:
+    argv = [a.replace("PKIDIR", str(tmp_path / "pki")) for a in argv]
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", *argv, *(
+        ["--out", str(tmp_path / "o")] if argv[0] == "world" else [])], capture_output=True,
+        text=True, timeout=60, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(HERE.parent)})
+    assert p.returncode == 2 and says in p.stderr and len(p.stderr.strip().splitlines()) == 1, \
+        p.stderr
+
+
+def test_pki_makes_private_keys_and_refuses_to_overwrite(tmp_path: Path) -> None:
+    pki = tmp_path / "pki"
+    cmd = [sys.executable, "-m", "launcher.cli", "pki", str(pki), "--n", "2", "--host",
+           "a=10.0.0.1"]
+    assert subprocess.run(cmd, capture_output=True, timeout=60).returncode == 0
+    names = sorted(p.name for p in pki.iterdir())
+    assert names == sorted(["ca.pem", "ca.key", *(f"{w}.{e}" for w in ["router-a",
+                            *roster(2)] for e in ("pem", "key"))])
+    assert all(stat.S_IMODE((pki / n).stat().st_mode) == 0o600 for n in names
+               if n.endswith(".key"))
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "already holds a PKI" in again.stderr
