@@ -4,11 +4,13 @@ Fresh for every run: a random password per process identity (wire/access.py rost
 in a run-private directory (mode 0700, under $TMPDIR) as files of mode 0600: the router's
 `user:password` dictionary and one Zenoh client config per identity, whose PATH a child gets
 as `--zenoh-config` (a password never appears on a command line or in an environment, both
-readable in /proc). The directory is removed when the run ends.
+readable in /proc). The directory is removed when the run ends; one left by a launcher
+that was SIGKILLed (its passwords dead with its router) is removed by the next run.
 """
 
 from __future__ import annotations
 
+import os
 import secrets
 import shutil
 import tempfile
@@ -22,7 +24,8 @@ PASSWORD_BYTES = 24  # 192 bits, url-safe text (no ':', which separates user and
 
 class RunCredentials:
     def __init__(self, run: str, n: int) -> None:
-        self.dir = Path(tempfile.mkdtemp(prefix=f"bso-{run}-"))  # mode 0700
+        sweep_stale()
+        self.dir = Path(tempfile.mkdtemp(prefix=f"bso-{run}-p{os.getpid()}-"))  # mode 0700
         self.passwords = {who: secrets.token_urlsafe(PASSWORD_BYTES) for who in roster(n)}
         self.users_file = write_private(self.dir / "users.txt", "".join(
             f"{who}:{pw}\n" for who, pw in self.passwords.items()))
@@ -39,3 +42,15 @@ class RunCredentials:
 
     def close(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def sweep_stale() -> None:
+    """Remove the credential directories of our launchers that are gone (SIGKILLed)."""
+    for d in Path(tempfile.gettempdir()).glob("bso-*-p*-*"):
+        try:
+            pid = int(d.name.split("-p", 1)[1].split("-", 1)[0])
+            if d.stat().st_uid != os.getuid() or Path(f"/proc/{pid}").exists():
+                continue
+        except (ValueError, IndexError, OSError):
+            continue
+        shutil.rmtree(d, ignore_errors=True)

@@ -181,3 +181,22 @@ def test_pki_makes_private_keys_and_refuses_to_overwrite(tmp_path: Path) -> None
                if n.endswith(".key"))
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "already holds a PKI" in again.stderr
+
+
+def test_credentials_of_a_sigkilled_launcher_are_swept(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from launcher.busauth import RunCredentials
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    stale = tmp_path / f"bso-rX-p{dead.pid}-abc"
+    stale.mkdir(mode=0o700)
+    (stale / "users.txt").write_text("robot-0:old\n")
+    mine = RunCredentials("rY", 2)  # this process is alive: its own directory stays
+    try:
+        assert not stale.exists() and mine.dir.exists()
+        assert f"-p{os.getpid()}-" in mine.dir.name
+    finally:
+        mine.close()
+    assert not mine.dir.exists()
