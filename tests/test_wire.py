@@ -150,3 +150,24 @@ def test_bit_flips_never_crash(pos: int, val: int) -> None:
         decode_outbox(bytes(data))
     except WireError:
         pass
+
+
+def _check_outcome(check, bc):  # type: ignore[no-untyped-def]
+    """(result dict or None, error message or None) of one checker on a copy of bc."""
+    try:
+        return check(dict(bc)), None
+    except WireError as exc:
+        return None, str(exc)
+
+
+@given(st.dictionaries(st.sampled_from(sorted(bcast())), field_values, max_size=4),
+       st.booleans())
+def test_generated_broadcast_check_equals_the_loop(over: dict, drop: bool) -> None:  # type: ignore[type-arg]
+    """The straight-line checker generated from the table accepts, converts and refuses
+    (with the same message) exactly what the reference loop over the table does."""
+    from wire.messages import check_broadcast, check_broadcast_loop
+
+    bc = bcast(**over)
+    if drop and over:
+        del bc[next(iter(over))]
+    assert _check_outcome(check_broadcast, bc) == _check_outcome(check_broadcast_loop, bc)

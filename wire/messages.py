@@ -19,6 +19,7 @@ tables against them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, cast
 
 import msgpack
@@ -116,8 +117,46 @@ BC_SPEC: dict[str, tuple[str, float, float]] = {
 _BC_KEYS = frozenset(BC_SPEC)
 
 
-def check_broadcast(bc: Any) -> Broadcast:
-    """Validate a broadcast map in place (ints standing for floats become floats)."""
+def _broadcast_checker() -> Any:
+    """check_broadcast, generated from BC_SPEC: one straight-line test per field, in the
+    table's order, with the same fallbacks and messages as a loop over the table (the loop
+    cost ~10 us per broadcast, and every robot checks every broadcast it hears each tick)."""
+    lines = ["def check_broadcast(bc):",
+             "    if type(bc) is not dict or bc.keys() != _BC_KEYS:",
+             "        raise WireError('broadcast has the wrong fields')"]
+    for name, (kind, lo, hi) in BC_SPEC.items():
+        v, a = f"bc[{name!r}]", f"{name!r}, {lo!r}, {hi!r}"
+        lines += {
+            "f": [f"    v = {v}", f"    if type(v) is not float or not {lo!r} <= v <= {hi!r}:",
+                  f"        {v} = _float(v, {a})"],
+            "of": [f"    v = {v}", "    if v is not None and (type(v) is not float or not "
+                   f"{lo!r} <= v <= {hi!r}):", f"        {v} = _float(v, {a})"],
+            "i": [f"    v = {v}", f"    if type(v) is not int or not {int(lo)} <= v <= {int(hi)}:",
+                  f"        _int(v, {name!r}, {int(lo)}, {int(hi)})"],
+            "b": [f"    if type({v}) is not bool:", f"        _bool({v}, {name!r})"],
+            "r": [f"    if {v} not in ROLES:", "        raise WireError('broadcast role unknown')"],
+        }[kind]
+    lines += ["    _check_relations(bc)", "    return bc"]
+    scope = {"WireError": WireError, "_BC_KEYS": _BC_KEYS, "_float": _float, "_int": _int,
+             "_bool": _bool, "ROLES": ROLES, "_check_relations": _check_relations}
+    exec(compile("\n".join(lines), "<check_broadcast>", "exec"), scope)  # noqa: S102
+    return scope["check_broadcast"]
+
+
+def _check_relations(bc: dict[str, Any]) -> None:
+    lh = bc["lh"]
+    if (lh is None) != (bc["lx"] is None) or (lh is None) != (bc["ly"] is None):
+        raise WireError("lh, lx and ly must be all null or all numbers")
+    if (lh is None) != (bc["lseq"] == -1):
+        raise WireError("lseq must be -1 exactly when lh is null")
+    if (lh is None) != (bc["lid"] == -1):
+        raise WireError("lid must be -1 exactly when lh is null")
+    if (bc["cand"] == -1) != (bc["crank"] == -1):
+        raise WireError("cand and crank must be -1 together")
+
+
+def check_broadcast_loop(bc: Any) -> Broadcast:
+    """The reference check_broadcast: a loop over BC_SPEC (tests compare the two)."""
     if type(bc) is not dict or bc.keys() != _BC_KEYS:
         raise WireError("broadcast has the wrong fields")
     for name, (kind, lo, hi) in BC_SPEC.items():
@@ -134,16 +173,12 @@ def check_broadcast(bc: Any) -> Broadcast:
             _bool(v, name)
         elif v not in ROLES:
             raise WireError("broadcast role unknown")
-    relayed = (bc["lh"], bc["lx"], bc["ly"])
-    if any(x is None for x in relayed) and not all(x is None for x in relayed):
-        raise WireError("lh, lx and ly must be all null or all numbers")
-    if (bc["lh"] is None) != (bc["lseq"] == -1):
-        raise WireError("lseq must be -1 exactly when lh is null")
-    if (bc["lh"] is None) != (bc["lid"] == -1):
-        raise WireError("lid must be -1 exactly when lh is null")
-    if (bc["cand"] == -1) != (bc["crank"] == -1):
-        raise WireError("cand and crank must be -1 together")
+    _check_relations(bc)
     return cast(Broadcast, bc)
+
+
+check_broadcast: Callable[[Any], Broadcast] = _broadcast_checker()
+"""Validate a broadcast map in place (ints standing for floats become floats)."""
 
 
 def _check_tel(tel: Any) -> Telemetry:
