@@ -44,3 +44,21 @@ def test_placement(n: int) -> None:
     assert np.all(poses[1:, :2] >= 0) and np.all(poses[1:, :2] <= side)
     if n == 51:  # the leader starts in the middle: followers on both sides of it
         assert 0.3 < np.mean(poses[1:, 0] < poses[0, 0]) < 0.7
+
+
+@pytest.mark.parametrize("n", [2, 21, 47, 48, 101, 201])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_grid_sensing_equals_all_pairs(n: int, seed: int) -> None:
+    """Candidate pairs from the grid give bit for bit the detections, order and noise draws
+    of the all-pairs reference (placed swarms, scattered ones, absent bodies, a cone)."""
+    from world.sensing import detections_all_pairs
+
+    r = np.random.default_rng(seed)
+    poses = place(n, r, None, 10.0) if seed % 2 else np.column_stack(
+        [r.uniform(-30, 30, (n, 2)), r.uniform(-4, 4, n)])
+    present = r.random(n) > 0.2 if seed < 2 else None
+    for cfg in (SensorConfig(), SensorConfig(fov_rad=2.0, range_noise_m=0.1,
+                                             bearing_noise_rad=0.05)):
+        fast = detections(poses, list(range(n)), cfg, np.random.default_rng(7), present)
+        ref = detections_all_pairs(poses, list(range(n)), cfg, np.random.default_rng(7), present)
+        assert fast == ref

@@ -19,6 +19,7 @@ tables against them.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -55,8 +56,18 @@ class WireError(ValueError):
     """A message that is malformed, of another schema, out of range or not finite."""
 
 
+_local = threading.local()  # one msgpack Packer per thread (a Packer is not thread-safe)
+
+
 def encode(msg: Any) -> bytes:
-    return msgpack.packb(msg, use_bin_type=True)
+    """msgpack bytes of msg, as msgpack.packb(msg, use_bin_type=True) gives them, from a
+    Packer kept per thread: packb builds a Packer and its buffer on every call, which cost
+    2-5 us a call in the world at N = 201 (over 1,600 encodes a tick)."""
+    try:
+        return _local.packer.pack(msg)  # type: ignore[no-any-return]
+    except AttributeError:
+        _local.packer = msgpack.Packer(use_bin_type=True)
+        return _local.packer.pack(msg)  # type: ignore[no-any-return]
 
 
 def _unpack(data: bytes, max_bytes: int = MAX_MESSAGE_BYTES, max_bin_len: int = 0
@@ -245,15 +256,29 @@ def encode_inbox(to: int, seq: int, tick: int, t: float, heading: float,
     (`encode(bc)` once per sender per tick, instead of once per recipient): the world's
     cost per tick drops from O(N * neighbours) to O(N) msgpack encodes. Decodes to the
     same dict (tests/test_wire.py)."""
-    head = encode({"schema": SCHEMA_VERSION, "kind": "in", "to": to, "seq": seq,
-                   "tick": tick, "t": t, "heading": heading, "det": det})
-    # head is a fixmap of 8 entries (0x88); make it 9 and append "bc": [[j, bc], ...]
-    parts = [b"\x89", head[1:], encode("bc"), _array_header(len(bc_ids))]
-    for j in bc_ids:
-        parts.append(b"\x92")
-        parts.append(encode(j))
-        parts.append(bc_bytes[j])
-    return b"".join(parts)
+    return encode_inbox_entries(to, seq, tick, t, heading, det,
+                                [bc_entry(j, bc_bytes[j]) for j in bc_ids])
+
+
+def bc_entry(j: int, bc: bytes) -> bytes:
+    """One pre-encoded entry [j, broadcast] of an inbox's "bc" list, from encode(bc)."""
+    return b"\x92" + encode(j) + bc
+
+
+# the inbox map's fixed keys, pre-encoded in the order of inbox_message (a fixmap of 9)
+_IN_HEAD = b"\x89" + b"".join(encode(x) for x in ("schema", SCHEMA_VERSION, "kind", "in", "to"))
+_IN_KEYS_ENC = [encode(k) for k in ("seq", "tick", "t", "heading", "det", "bc")]
+
+
+def encode_inbox_entries(to: int, seq: int, tick: int, t: float, heading: float,
+                         det: list[Any], entries: list[bytes]) -> bytes:
+    """`encode_inbox` with each broadcast entry given as `bc_entry` bytes (the world makes
+    one per sender per tick); det may hold tuples (msgpack writes them as arrays). The
+    keys are pre-encoded; each value is one msgpack encode."""
+    k = _IN_KEYS_ENC
+    return b"".join((_IN_HEAD, encode(to), k[0], encode(seq), k[1], encode(tick), k[2],
+                     encode(t), k[3], encode(heading), k[4], encode(det), k[5],
+                     _array_header(len(entries)), *entries))
 
 
 def decode_inbox(data: bytes, expect_to: int | None = None,

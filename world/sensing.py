@@ -59,6 +59,9 @@ def visible_mask(dist: np.ndarray, bearing: np.ndarray, cfg: SensorConfig) -> np
     return mask
 
 
+GRID_MIN_ROBOTS = 48  # from this many robots candidate pairs come from a grid, not all pairs
+
+
 def detections(
     poses: np.ndarray,
     ids: list[int],
@@ -67,6 +70,79 @@ def detections(
     present: np.ndarray | None = None,
 ) -> list[list[Detection]]:
     """For each robot i, the detections of the robots it senses, sorted by id.
+
+    `present` masks bodies that exist in the world (absent ones are neither seen nor see).
+    Noise, when configured, is Gaussian and drawn from `rng` in a fixed order (row-major
+    over the visible pairs), so a seed reproduces it. Noisy ranges are clipped at 0.
+    Ranges and bearings are computed only for candidate pairs (a grid of cells one sensor
+    range wide for many robots, O(N) pairs instead of N^2) with the same element-wise
+    arithmetic as `detections_all_pairs`, so the result and the noise draws are the same.
+    """
+    n = len(poses)
+    rows, cols = candidate_pairs(poses, cfg.range_m, present)
+    dx = poses[cols, 0] - poses[rows, 0]
+    dy = poses[cols, 1] - poses[rows, 1]
+    dist = np.hypot(dx, dy)
+    keep = dist <= cfg.range_m
+    bearing = np.asarray(wrap_angle(np.arctan2(dy, dx) - poses[rows, 2]))
+    if cfg.fov_rad < 2.0 * math.pi:
+        keep &= np.abs(bearing) <= cfg.fov_rad / 2.0
+    rows, cols, dist, bearing = rows[keep], cols[keep], dist[keep], bearing[keep]
+    if cfg.range_noise_m > 0 or cfg.bearing_noise_rad > 0:
+        if rng is None:
+            raise ValueError("a random generator is required for noisy sensing")
+        k = rows.size
+        dist = np.maximum(dist + rng.normal(0.0, cfg.range_noise_m, k), 0.0)
+        bearing = np.asarray(wrap_angle(bearing + rng.normal(0.0, cfg.bearing_noise_rad, k)))
+    flat = list(zip(np.asarray(ids)[cols].tolist(), dist.tolist(), bearing.tolist(),
+                    strict=True))
+    ends = np.cumsum(np.bincount(rows, minlength=n)).tolist()
+    return [flat[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
+def candidate_pairs(poses: np.ndarray, range_m: float, present: np.ndarray | None = None,
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols): every ordered pair (i, j), i != j, both present, that may be within
+    range_m, sorted row-major. Few robots (or non-finite poses): all pairs; many: the pairs
+    in the same or adjacent cells of a grid of range_m cells (any pair within range_m is)."""
+    n = len(poses)
+    ok = np.ones(n, dtype=bool) if present is None else present.astype(bool)
+    idx = np.flatnonzero(ok)
+    xy = poses[idx, :2]
+    if n < GRID_MIN_ROBOTS or not np.isfinite(xy).all():
+        rows = np.repeat(idx, len(idx))
+        cols = np.tile(idx, len(idx))
+    else:
+        cell = np.floor(xy / range_m).astype(np.int64)
+        cell -= cell.min(axis=0) - 1  # >= 1, so neighbours are >= 0
+        width = int(cell[:, 1].max()) + 2
+        key = cell[:, 0] * width + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        sk = key[order]
+        rs, cs = [], []
+        for ox in (-1, 0, 1):
+            for oy in (-1, 0, 1):
+                lo = np.searchsorted(sk, key + ox * width + oy, "left")
+                hi = np.searchsorted(sk, key + ox * width + oy, "right")
+                cnt = hi - lo
+                first = np.cumsum(cnt) - cnt  # where each robot's block starts
+                pos = np.arange(int(cnt.sum())) - np.repeat(first - lo, cnt)
+                rs.append(np.repeat(idx, cnt))
+                cs.append(idx[order[pos]])
+        pair = np.sort(np.concatenate(rs) * n + np.concatenate(cs))
+        rows, cols = pair // n, pair % n
+    off = rows != cols
+    return rows[off], cols[off]
+
+
+def detections_all_pairs(
+    poses: np.ndarray,
+    ids: list[int],
+    cfg: SensorConfig,
+    rng: np.random.Generator | None = None,
+    present: np.ndarray | None = None,
+) -> list[list[Detection]]:
+    """The reference `detections`: all N x N pairs (tests compare the two bit for bit).
 
     `present` masks bodies that exist in the world (absent ones are neither seen nor see).
     Noise, when configured, is Gaussian and drawn from `rng` in a fixed order (row-major

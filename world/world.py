@@ -17,7 +17,7 @@ import numpy as np
 
 from model import kinematics
 from model.kinematics import DT_S, Limits
-from wire.messages import encode, encode_inbox
+from wire.messages import bc_entry, encode, encode_inbox, encode_inbox_entries
 from world import placement, sensing
 from world.sensing import SensorConfig
 
@@ -100,14 +100,16 @@ class World:
         self.inbox_ids = [[] for _ in self.ids]
         if self.links is not None:
             return self._inbox_bytes_links(self.links, dets, self.ids if to is None else to)
-        bc_bytes = {j: encode(bc) for j, bc in self.broadcasts.items()}
+        entries = {j: bc_entry(j, encode(bc)) for j, bc in self.broadcasts.items()}
+        heading = self.poses[:, 2].tolist()
+        tick, t = self.tick, self.t_s
         out = {}
         for i in self.ids if to is None else to:
-            det = [[j, r, b] for j, r, b in dets[i]]
-            ids = [j for j, _, _ in dets[i] if j in bc_bytes]
+            det = dets[i]  # (j, range, bearing) tuples: encoded as [j, range, bearing]
+            ids = [d[0] for d in det if d[0] in entries]
             self.inbox_ids[i] = ids
-            out[i] = encode_inbox(i, self.tick, self.tick, self.t_s, float(self.poses[i, 2]),
-                                  det, ids, bc_bytes)
+            out[i] = encode_inbox_entries(i, tick, tick, t, heading[i], det,
+                                          [entries[j] for j in ids])
         return out
 
     def _inbox_bytes_links(self, links: LinkModel, dets: list[list[sensing.Detection]],
