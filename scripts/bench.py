@@ -1,13 +1,14 @@
 """Benchmark of the distributed emulator; prints figures and writes docs/performance.md.
 
-Measured in one run, so figures compare as ratios on one machine state:
-- lockstep ticks/s of `launcher spawn` at N = 5, 21, 51, 101 beside a no-op ceiling (same
-  processes, transport and message sizes; robots answer with one canned outbox);
-- PSS per robot process (from /proc/PID/smaps_rollup, sampled mid-run);
-- time from launch until every robot process is up;
-- real-time mode (--rate 10): the share of ticks with a late robot, per N.
+One run measures everything, so the figures compare as ratios on one machine state:
+- at N = 21, interleaved and repeated (REPS times): the bare Zenoh lockstep ceiling
+  (/work/shared/tools/zenoh_ceiling.py, or --ceiling, with this run's mean message sizes),
+  `launcher spawn` lockstep with a per-process CPU split (utime + stime deltas from
+  /proc/PID/stat over the steady state), and `launcher simulate` of the same configuration;
+- real time (--rate 10): late ticks per N, up to the first N that misses 1 %, with the
+  launch-to-ready time and the PSS of every robot process (sampled mid-run).
 
-    python scripts/bench.py [--sizes 5,21,51,101] [--out docs]
+    python scripts/bench.py [--rt-sizes 51,101,201,301] [--out docs]
 """
 
 from __future__ import annotations
@@ -23,9 +24,15 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
-TICKS = {5: 1000, 21: 600, 51: 300, 101: 150}
-RT_TICKS = 150
+ROOT = Path(__file__).resolve().parent.parent
+CEILING = Path("/work/shared/tools/zenoh_ceiling.py")
+N_LOCKSTEP = 21
+TICKS = 600
+REPS = 3
+RT_TICKS = 600
+HZ = os.sysconf("SC_CLK_TCK")
 
 
 def pss_kb(pid: int) -> int | None:
@@ -39,45 +46,153 @@ def pss_kb(pid: int) -> int | None:
     return None
 
 
-def robot_pids(launcher_pid: int) -> list[int]:
-    out = []
+def _stat(pid: int) -> tuple[int, int] | None:
+    """(ppid, utime + stime in clock ticks) of a process, None if it is gone."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return int(f[1]), int(f[11]) + int(f[12])
+
+
+def descendants(root: int) -> dict[int, int]:
+    """pid -> CPU clock ticks of root and every process below it."""
+    kids: dict[int, list[tuple[int, int]]] = {}
     for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
-            stat = Path(f"/proc/{d}/stat").read_text().split(")")[-1].split()
-        except (FileNotFoundError, ProcessLookupError):
-            continue
-        if b"agents.zygote" in b" ".join(cmd) and int(stat[1]) != launcher_pid:
-            out.append(int(d))  # forked robots carry the zygote's command line
+        if d.isdigit():
+            st = _stat(int(d))
+            if st is not None:
+                kids.setdefault(st[0], []).append((int(d), st[1]))
+    me = _stat(root)
+    out = {root: me[1]} if me else {}
+    todo = [root]
+    while todo:
+        for c, t in kids.get(todo.pop(), []):
+            out[c] = t
+            todo.append(c)
     return out
 
 
-def spawn(n: int, steps: int, extra: list[str], sample_pss: bool = False) -> dict:  # type: ignore[type-arg]
+def role(pid: int, launcher: int) -> str:
+    if pid == launcher:
+        return "launcher + router"
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        ppid = _stat(pid)
+    except (FileNotFoundError, ProcessLookupError):
+        return "other"
+    if b"world.node" in cmd:
+        return "world"
+    if b"world.recorder" in cmd:
+        return "recorder"
+    if b"agents.zygote" in cmd:  # forked robots carry the zygote's command line
+        return "zygote" if ppid and ppid[0] == launcher else "robots"
+    return "other"
+
+
+class Sampler(threading.Thread):
+    """Samples a launcher's process tree every PERIOD s: the CPU per role over the steady
+    state (from once all n robots run and the set of processes has stood still for
+    SETTLE_S, to the last sample with all of them), and the robots' PSS once, MID_S into
+    the steady state."""
+
+    PERIOD, SETTLE_S, MID_S = 0.25, 1.0, 3.0
+
+    def __init__(self, proc: subprocess.Popen, n: int) -> None:  # type: ignore[type-arg]
+        super().__init__(daemon=True)
+        self.proc, self.n = proc, n
+        self.first: dict[int, int] | None = None
+        self.last: dict[int, int] = {}
+        self.t_first = self.t_last = 0.0
+        self.roles: dict[int, str] = {}
+        self.pss: list[int] = []
+
+    def run(self) -> None:
+        prev: set[int] = set()
+        changed = time.monotonic()
+        while self.proc.poll() is None:
+            now, tree = time.monotonic(), descendants(self.proc.pid)
+            for pid in tree:
+                if pid not in self.roles:
+                    self.roles[pid] = role(pid, self.proc.pid)
+            if set(tree) != prev:
+                prev, changed = set(tree), now
+            robots = sum(1 for p in tree if self.roles[p] == "robots")
+            if self.first is None and now - changed > self.SETTLE_S and robots >= self.n:
+                self.first, self.t_first = tree, now
+            elif self.first is not None and all(p in tree for p in self.first):
+                self.last, self.t_last = tree, now
+                if not self.pss and now - self.t_first > self.MID_S:
+                    self.pss = [v for p, r in self.roles.items() if r == "robots"
+                                and (v := pss_kb(p))]
+            time.sleep(self.PERIOD)
+
+    def split(self) -> dict[str, float]:
+        """Seconds of CPU per role over the steady state; "_window_s": its length."""
+        out: dict[str, float] = {}
+        if self.first is None or not self.last:
+            return out
+        for pid, t in self.last.items():
+            if pid in self.first:
+                r = self.roles.get(pid, "other")
+                out[r] = out.get(r, 0.0) + (t - self.first[pid]) / HZ
+        out["_window_s"] = self.t_last - self.t_first
+        return out
+
+
+def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False
+           ) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
-        p = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
+        p = subprocess.Popen([sys.executable, "-m", "launcher.cli", cmd, "--n", str(n),
                               "--steps", str(steps), "--out", tmp, "--quiet", "--no-record",
-                              *extra],
-                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        pss: list[int] = []
-        if sample_pss:
-            def sample() -> None:
-                time.sleep(3.0)
-                for pid in robot_pids(p.pid):
-                    v = pss_kb(pid)
-                    if v:
-                        pss.append(v)
-            th = threading.Thread(target=sample)
-            th.start()
+                              *extra], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+        sampler = Sampler(p, n)
+        if sample:
+            sampler.start()
         _, err = p.communicate(timeout=900)
-        if sample_pss:
-            th.join()
+        if sample:
+            sampler.join()
         if p.returncode != 0:
-            raise RuntimeError(f"spawn --n {n} failed ({p.returncode}): {err[-500:]}")
-        s = json.loads((Path(tmp) / "summary.json").read_text())
-    s["pss_kb"] = pss
+            raise RuntimeError(f"{cmd} --n {n} failed ({p.returncode}): {err[-500:]}")
+        s: dict[str, Any] = json.loads((Path(tmp) / "summary.json").read_text())
+    s["cpu_split"], s["pss_kb"] = sampler.split(), sampler.pss
     return s
+
+
+def message_sizes(n: int, ticks: int = 200) -> tuple[int, int]:
+    """Mean inbox and outbox bytes of the first `ticks` of the default run of n robots."""
+    sys.path.insert(0, str(ROOT))
+    from launcher.engine import RobotObjects
+    from model.spec import spec_for
+    from wire.messages import encode, outbox_message
+    from world.lockstep import TickLoop
+
+    spec = spec_for(n, ticks, 1)
+    loop = TickLoop(spec, None, "inprocess")
+    robots = RobotObjects(spec, loop.world.ids, None)
+    sizes_in: list[int] = []
+    sizes_out: list[int] = []
+
+    class Measure(RobotObjects):
+        def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Any]:
+            sizes_in.extend(len(b) for b in inboxes.values())
+            outs = robots.exchange(tick, inboxes)
+            sizes_out.extend(len(encode(outbox_message(o))) for o in outs.values())
+            return outs
+
+    m = Measure.__new__(Measure)
+    m.all = robots.all
+    for k in range(ticks):
+        loop.step(k, m)
+    return round(statistics.mean(sizes_in)), round(statistics.mean(sizes_out))
+
+
+def ceiling(path: Path, n: int, ticks: int, size_in: int, size_out: int) -> float:
+    out = subprocess.run([sys.executable, str(path), str(n), str(ticks), str(size_in),
+                          str(size_out)], capture_output=True, text=True, timeout=300,
+                         check=True).stdout
+    return float(out.split("ticks_per_s")[1].split()[0])
 
 
 def machine() -> str:
@@ -92,98 +207,135 @@ def machine() -> str:
     mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     from importlib.metadata import version
 
-    import zenoh  # noqa: F401
     return (f"{os.cpu_count()} cores ({cpu}), {mem:.0f} GiB, Linux {platform.release()}, "
             f"Python {platform.python_version()}, eclipse-zenoh {version('eclipse-zenoh')}, "
             f"msgpack {version('msgpack')}, numpy {version('numpy')}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", default="5,21,51,101")
-    ap.add_argument("--out", type=Path, default=Path("docs"))
-    a = ap.parse_args(argv)
-    sizes = [int(x) for x in a.sizes.split(",")]
+def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
+    size_in, size_out = message_sizes(N_LOCKSTEP)
+    print(f"N={N_LOCKSTEP}: mean inbox {size_in} B, outbox {size_out} B", flush=True)
+    runs = []
+    for r in range(reps):  # interleaved: one of each per round
+        ceil = ceiling(ceiling_path, N_LOCKSTEP, TICKS, size_in, size_out)
+        sp = launch("spawn", N_LOCKSTEP, TICKS, [], sample=True)
+        sim = launch("simulate", N_LOCKSTEP, TICKS, [])
+        tps, stps = sp["timing"]["steps_per_s"], sim["timing"]["steps_per_s"]
+        split = sp["cpu_split"]
+        win = split.pop("_window_s", 0.0)
+        runs.append({"ceiling": ceil, "spawn": tps, "simulate": stps, "ratio": tps / stps,
+                     "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
+                     else {}, "cpu_ms_per_tick": {k: 1e3 * v / win / tps
+                                                  for k, v in split.items()} if win else {}})
+        print(f"round {r + 1}: ceiling {ceil:.0f}, spawn {tps:.0f}, simulate {stps:.0f} "
+              f"ticks/s, ratio {tps / stps:.2f}, CPU % of a core "
+              f"{ {k: round(v) for k, v in runs[-1]['cpu_core_pct'].items()} }", flush=True)
+    return {"n": N_LOCKSTEP, "ticks": TICKS, "inbox_bytes": size_in,
+            "outbox_bytes": size_out, "runs": runs}
+
+
+def realtime(sizes: list[int]) -> list[dict[str, Any]]:
     rows = []
     for n in sizes:
-        ticks = TICKS.get(n, 200)
-        noop = spawn(n, ticks, ["--noop"])
-        real = spawn(n, ticks, [], sample_pss=n == 21)
-        row = {"n": n, "ticks": ticks, "real": real["timing"]["steps_per_s"],
-               "noop": noop["timing"]["steps_per_s"], "startup_s": real["startup_s"],
-               "pss_kb": real["pss_kb"]}
-        row["ratio"] = row["real"] / row["noop"]
-        rows.append(row)
-        print(f"N={n}: lockstep {row['real']:.0f} ticks/s, no-op ceiling {row['noop']:.0f} "
-              f"ticks/s, ratio {row['ratio']:.2f}, ready {row['startup_s']:.2f} s", flush=True)
-    rt = []
-    for n in sizes:
-        s = spawn(n, RT_TICKS, ["--rate", "10"])
+        s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True)
         m = s["messages"]
-        rt.append({"n": n, "ticks": s["steps"], "late_ticks": m["late_ticks"],
-                   "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"]})
+        split = s["cpu_split"]
+        win = split.pop("_window_s", 0.0)
+        rows.append({"n": n, "ticks": s["steps"], "late_ticks": m["late_ticks"],
+                     "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
+                     "startup_s": s["startup_s"], "pss_kb": s["pss_kb"],
+                     "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
+                     else {}})
+        r = rows[-1]
         print(f"N={n} at 10 Hz: {m['late_ticks']} of {s['steps']} ticks late "
-              f"({100 * rt[-1]['late_share']:.1f} %)", flush=True)
-    pss = next(r["pss_kb"] for r in rows if r["pss_kb"]) if any(r["pss_kb"] for r in rows) \
-        else []
-    write(a.out, rows, rt, pss)
+              f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
+        if r["late_share"] >= 0.01:
+            break  # the largest N that holds is the one before
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rt-sizes", default="51,101,201,301")
+    ap.add_argument("--reps", type=int, default=REPS)
+    ap.add_argument("--ceiling", type=Path, default=CEILING)
+    ap.add_argument("--out", type=Path, default=ROOT / "docs")
+    a = ap.parse_args(argv)
+    t0 = time.monotonic()
+    ls = lockstep(a.ceiling, a.reps)
+    rt = realtime([int(x) for x in a.rt_sizes.split(",")])
+    write(a.out, ls, rt, time.monotonic() - t0)
     return 0
 
 
-def write(out: Path, rows: list[dict], rt: list[dict], pss: list[int]) -> None:  # type: ignore[type-arg]
+def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
+    return f"{fmt.format(statistics.median(xs))} ({fmt.format(min(xs))}-{fmt.format(max(xs))})"
+
+
+def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float) -> None:
+    runs = ls["runs"]
     held = [r["n"] for r in rt if r["late_share"] < 0.01]
+    roles = ["world", "robots", "launcher + router", "zygote"]
     lines = [
-        "# Performance of the distributed emulator",
-        "",
+        "# Performance of the distributed emulator", "",
         f"Machine: {machine()}.",
-        "Generated by `python scripts/bench.py`; every figure below comes from one run of it.",
-        "",
-        "## Lockstep throughput",
-        "",
-        "`launcher spawn` (world process + one process per robot + embedded router, all on "
-        "this machine) against a no-op ceiling: the same processes, transport and message "
-        "sizes, with robots that answer every inbox with one canned outbox.",
-        "",
-        "| N | ticks | lockstep ticks/s | no-op ceiling ticks/s | ratio | launch to all robots "
-        "up (s) |",
-        "|---|---|---|---|---|---|",
+        f"Generated by `python scripts/bench.py` in {wall_s / 60:.0f} min; every figure below "
+        "comes from that one run. The machine is shared: compare figures within a round, "
+        "not across runs.", "",
+        f"## Lockstep at N = {ls['n']} ({ls['ticks']} ticks, no recording)", "",
+        f"{len(runs)} rounds, interleaved; each round runs the bare ceiling, `launcher spawn` "
+        "and `launcher simulate` once. The bare ceiling is a world (router) and N client "
+        "processes exchanging one message each way per tick with no work "
+        f"(/work/shared/tools/zenoh_ceiling.py), at this run's mean sizes: inbox "
+        f"{ls['inbox_bytes']} B, outbox {ls['outbox_bytes']} B.", "",
+        "| round | bare ceiling ticks/s | spawn lockstep ticks/s | simulate steps/s | "
+        "spawn / simulate |",
+        "|---|---|---|---|---|",
     ]
-    for r in rows:
-        lines.append(f"| {r['n']} | {r['ticks']} | {r['real']:.0f} | {r['noop']:.0f} | "
-                     f"{r['ratio']:.2f} | {r['startup_s']:.2f} |")
-    if pss:
-        lines += ["", "## Memory", "",
-                  f"PSS per robot process (N = 21, sampled 3 s into the run, {len(pss)} "
-                  f"processes): mean {statistics.mean(pss) / 1024:.1f} MB, max "
-                  f"{max(pss) / 1024:.1f} MB. Robots are forked from a fork server "
-                  "(`agents.zygote`) that has imported numpy and the robot code but not "
-                  "zenoh, so those pages are shared."]
-    lines += ["", "## Real-time mode (`--rate 10`)", "",
-              "| N | ticks | ticks with a late robot | share | late outboxes |",
-              "|---|---|---|---|---|"]
+    for i, r in enumerate(runs, 1):
+        lines.append(f"| {i} | {r['ceiling']:.0f} | {r['spawn']:.0f} | {r['simulate']:.0f} | "
+                     f"{r['ratio']:.2f} |")
+    lines += ["", f"Median (range): spawn / simulate {_span([r['ratio'] for r in runs], '{:.2f}')}"
+              f"; spawn / bare ceiling "
+              f"{_span([r['spawn'] / r['ceiling'] for r in runs], '{:.2f}')}.", "",
+              "CPU of `launcher spawn` by process, over the steady state (utime + stime "
+              "deltas from /proc/PID/stat), per round: % of one core, and ms per tick.", "",
+              "| round | " + " | ".join(roles) + " |", "|---|" + "---|" * len(roles)]
+    for i, r in enumerate(runs, 1):
+        cells = [f"{r['cpu_core_pct'].get(k, 0):.0f} % / {r['cpu_ms_per_tick'].get(k, 0):.2f}"
+                 for k in roles]
+        lines.append(f"| {i} | " + " | ".join(cells) + " |")
+    lines += ["", "## Real time (`--rate 10`, no recording)", "",
+              f"{RT_TICKS} ticks each, N growing until a run misses its ticks (a late tick: "
+              "one integrated while some live robot's outbox was missing).", "",
+              "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
+              "| PSS per robot, mean / max (MB) | CPU % of a core: world, robots, launcher |",
+              "|---|---|---|---|---|---|---|---|"]
     for r in rt:
+        p, c = r["pss_kb"], r["cpu_core_pct"]
+        pss = f"{statistics.mean(p) / 1024:.1f} / {max(p) / 1024:.1f}" if p else "-"
         lines.append(f"| {r['n']} | {r['ticks']} | {r['late_ticks']} | "
-                     f"{100 * r['late_share']:.1f} % | {r['late_msgs']} |")
+                     f"{100 * r['late_share']:.1f} % | {r['late_msgs']} | {r['startup_s']:.2f} | "
+                     f"{pss} | {c.get('world', 0):.0f}, {c.get('robots', 0):.0f}, "
+                     f"{c.get('launcher + router', 0):.0f} |")
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
               f"{max(held) if held else 'none'}.", "",
               "## Reading these figures", "",
-              "- The machine is shared and noisy: during development the no-op ceiling at N = 21 "
-              "moved between 175 and 250 ticks/s from run to run, and the N = 21 ratio between "
-              "0.38 and 0.58 in clean runs (0.58 with the tuner updating every 6 steps; "
-              "0.38-0.56 when it updated every 3). "
-              "Compare the two columns of one run, not runs with each other.",
-              "- The no-op ceiling includes the world's own work (sensing, encoding, scoring, "
-              "CSVs), so it sits below a bare ping-pong of the same messages (REFERENCE.md "
-              "section 4: 602 ticks/s at N = 21).",
-              "- What separates lockstep from the ceiling is the robots' computation, mostly the "
-              "BSO rollouts (one batched 2 s rollout of 27 gain sets every 6 steps, about "
-              "100 us per robot step on average); with 2 cores and N robot processes, N x that "
-              "is spread over 2 cores each tick.",
+              "- PSS is sampled 3 s into each run's steady state. Robots are forked from a fork "
+              "server (`agents.zygote`) that has imported numpy and the robot code but not "
+              "zenoh, so those pages are shared.",
+              "- A robot answers its inbox on the Zenoh subscriber's callback thread "
+              "(`agents.node.InboxHandler`): no queue hand-off and wake-up of a second thread "
+              "per tick.",
+              "- The world's sensing takes candidate pairs from a grid of sensor-range cells "
+              "from 48 robots on (bit-identical to all pairs, tests/test_sensing.py); "
+              "messages are encoded with one msgpack Packer per thread (`msgpack.packb` "
+              "builds one per call).",
               "- Publishers do not use Zenoh's `express` flag: with it each put cost ~100 us "
-              "(no batching) and the N = 21 no-op ceiling fell from ~250 to ~170 ticks/s.", ""]
+              "(no batching).", ""]
     out.mkdir(parents=True, exist_ok=True)
     (out / "performance.md").write_text("\n".join(lines))
-    (out / "performance.json").write_text(json.dumps({"lockstep": rows, "realtime": rt},
+    (out / "performance.json").write_text(json.dumps({"lockstep": ls, "realtime": rt},
                                                      indent=1))
 
 
