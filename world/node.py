@@ -39,6 +39,7 @@ from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, messag
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
 STATUS_EVERY_TICKS = 10
+MIN_ANSWER_PERIODS = 0.5  # real time: the robots get at least this many periods to answer
 EXPRESS = False  # express=True costs ~100 us per put (no batching): N = 21 no-op 170 -> 250 t/s
 
 
@@ -160,8 +161,13 @@ class BusExchange:
             self.mail.wait_all(tick, alive, self.liveness,
                                time.monotonic() + LOCKSTEP_DEADLINE_S)
         else:
-            self.next_tick += self.period
-            time.sleep(max(0.0, self.next_tick - time.monotonic()))
+            now = time.monotonic()
+            # the schedule, except after a stall (the world descheduled, a slow tick): then
+            # re-anchor instead of firing the missed ticks back to back, which would give
+            # the robots no time to answer them (every one of them a late tick)
+            self.next_tick = max(self.next_tick + self.period,
+                                 now + MIN_ANSWER_PERIODS * self.period)
+            time.sleep(max(0.0, self.next_tick - now))
         outs = self.mail.take(tick, realtime=self.period is not None,
                               alive=alive & self.liveness())
         self.counters.tally(tick, alive, outs)
