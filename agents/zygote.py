@@ -20,6 +20,7 @@ import os
 import select
 import signal
 import sys
+from typing import Any
 
 import msgpack  # noqa: F401  (preloaded for the children)
 import numpy  # noqa: F401
@@ -51,6 +52,35 @@ def _child(argv: list[str], zygote_pid: int) -> None:
     finally:
         sys.stderr.flush()
         os._exit(code)
+
+
+WARMUP_TICKS = 30  # enough for the tuner's first rollouts (it updates every few steps)
+
+
+def _warm_up() -> None:
+    """Pay the first-call costs once, here, instead of in every child (~9 ms of lazy
+    initialisation in the first Robot() alone, numpy's random and ufunc set-up, the
+    codecs' first messages): two throwaway robots, a leader and a follower 1 m behind it,
+    exchange WARMUP_TICKS inboxes and outboxes through the real codecs. Their garbage is
+    collected before gc.freeze, so the children share only the warmed caches."""
+    import math
+
+    from agents.config import robot_config
+    from agents.robot import Robot
+    from model.spec import spec_for
+    from wire.messages import decode_inbox, decode_outbox, encode, inbox_message, outbox_message
+
+    cfg = robot_config(spec_for(2, WARMUP_TICKS, 0))
+    robots = [Robot(0, cfg, 0, leader=True), Robot(1, cfg, 0, leader=False)]
+    bcs: dict[int, dict] = {}  # type: ignore[type-arg]
+    seen: dict[int, list[list[Any]]] = {0: [[1, 1.0, math.pi]], 1: [[0, 1.0, 0.0]]}
+    for k in range(WARMUP_TICKS):
+        out = {}
+        for i, r in enumerate(robots):
+            bc = [[j, bcs[j]] for j, _, _ in seen[i] if j in bcs]
+            data = encode(inbox_message(i, k, k, 0.1 * k, math.pi / 2, seen[i], bc))
+            out[i] = decode_outbox(encode(outbox_message(r.step(decode_inbox(data, i)))), i)
+        bcs = {i: o["bc"] for i, o in out.items()}
 
 
 def _report(obj: dict[str, int]) -> None:
@@ -85,6 +115,7 @@ def main() -> int:
 
     signal.signal(signal.SIGINT, forward)
     signal.signal(signal.SIGTERM, forward)
+    _warm_up()
     gc.collect()
     gc.freeze()  # keep the preloaded objects' pages shared with the children
     me = os.getpid()
