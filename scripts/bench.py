@@ -5,7 +5,7 @@ One run measures everything, so the figures compare as ratios on one machine sta
   (/work/shared/tools/zenoh_ceiling.py, or --ceiling, with this run's mean message sizes),
   `launcher spawn` lockstep with a per-process CPU split (utime + stime deltas from
   /proc/PID/stat over the steady state), and `launcher simulate` of the same configuration;
-- real time (--rate 10): late ticks per N, up to the first N that misses 1 %, with the
+- real time (--rate 10): late ticks per N, until two sizes in a row miss 1 %, with the
   launch-to-ready time and the PSS of every robot process (sampled mid-run).
 
     python scripts/bench.py [--rt-sizes 51,101,201,301] [--out docs]
@@ -249,8 +249,8 @@ def realtime(sizes: list[int]) -> list[dict[str, Any]]:
         r = rows[-1]
         print(f"N={n} at 10 Hz: {m['late_ticks']} of {s['steps']} ticks late "
               f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
-        if r["late_share"] >= 0.01:
-            break  # the largest N that holds is the one before
+        if r["late_share"] >= 0.01 and len(rows) > 1 and rows[-2]["late_share"] >= 0.01:
+            break  # two sizes in a row missed: larger ones will too
     return rows
 
 
@@ -306,7 +306,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
                  for k in roles]
         lines.append(f"| {i} | " + " | ".join(cells) + " |")
     lines += ["", "## Real time (`--rate 10`, no recording)", "",
-              f"{RT_TICKS} ticks each, N growing until a run misses its ticks (a late tick: "
+              f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
               "one integrated while some live robot's outbox was missing).", "",
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
               "| PSS per robot, mean / max (MB) | CPU % of a core: world, robots, launcher |",
