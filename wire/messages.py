@@ -19,6 +19,8 @@ tables against them.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from typing import Any, cast
 
 import msgpack
@@ -54,8 +56,18 @@ class WireError(ValueError):
     """A message that is malformed, of another schema, out of range or not finite."""
 
 
+_local = threading.local()  # one msgpack Packer per thread (a Packer is not thread-safe)
+
+
 def encode(msg: Any) -> bytes:
-    return msgpack.packb(msg, use_bin_type=True)
+    """msgpack bytes of msg, as msgpack.packb(msg, use_bin_type=True) gives them, from a
+    Packer kept per thread: packb builds a Packer and its buffer on every call, which cost
+    2-5 us a call in the world at N = 201 (over 1,600 encodes a tick)."""
+    try:
+        return _local.packer.pack(msg)  # type: ignore[no-any-return]
+    except AttributeError:
+        _local.packer = msgpack.Packer(use_bin_type=True)
+        return _local.packer.pack(msg)  # type: ignore[no-any-return]
 
 
 def _unpack(data: bytes, max_bytes: int = MAX_MESSAGE_BYTES, max_bin_len: int = 0
@@ -116,8 +128,46 @@ BC_SPEC: dict[str, tuple[str, float, float]] = {
 _BC_KEYS = frozenset(BC_SPEC)
 
 
-def check_broadcast(bc: Any) -> Broadcast:
-    """Validate a broadcast map in place (ints standing for floats become floats)."""
+def _broadcast_checker() -> Any:
+    """check_broadcast, generated from BC_SPEC: one straight-line test per field, in the
+    table's order, with the same fallbacks and messages as a loop over the table (the loop
+    cost ~10 us per broadcast, and every robot checks every broadcast it hears each tick)."""
+    lines = ["def check_broadcast(bc):",
+             "    if type(bc) is not dict or bc.keys() != _BC_KEYS:",
+             "        raise WireError('broadcast has the wrong fields')"]
+    for name, (kind, lo, hi) in BC_SPEC.items():
+        v, a = f"bc[{name!r}]", f"{name!r}, {lo!r}, {hi!r}"
+        lines += {
+            "f": [f"    v = {v}", f"    if type(v) is not float or not {lo!r} <= v <= {hi!r}:",
+                  f"        {v} = _float(v, {a})"],
+            "of": [f"    v = {v}", "    if v is not None and (type(v) is not float or not "
+                   f"{lo!r} <= v <= {hi!r}):", f"        {v} = _float(v, {a})"],
+            "i": [f"    v = {v}", f"    if type(v) is not int or not {int(lo)} <= v <= {int(hi)}:",
+                  f"        _int(v, {name!r}, {int(lo)}, {int(hi)})"],
+            "b": [f"    if type({v}) is not bool:", f"        _bool({v}, {name!r})"],
+            "r": [f"    if {v} not in ROLES:", "        raise WireError('broadcast role unknown')"],
+        }[kind]
+    lines += ["    _check_relations(bc)", "    return bc"]
+    scope = {"WireError": WireError, "_BC_KEYS": _BC_KEYS, "_float": _float, "_int": _int,
+             "_bool": _bool, "ROLES": ROLES, "_check_relations": _check_relations}
+    exec(compile("\n".join(lines), "<check_broadcast>", "exec"), scope)  # noqa: S102
+    return scope["check_broadcast"]
+
+
+def _check_relations(bc: dict[str, Any]) -> None:
+    lh = bc["lh"]
+    if (lh is None) != (bc["lx"] is None) or (lh is None) != (bc["ly"] is None):
+        raise WireError("lh, lx and ly must be all null or all numbers")
+    if (lh is None) != (bc["lseq"] == -1):
+        raise WireError("lseq must be -1 exactly when lh is null")
+    if (lh is None) != (bc["lid"] == -1):
+        raise WireError("lid must be -1 exactly when lh is null")
+    if (bc["cand"] == -1) != (bc["crank"] == -1):
+        raise WireError("cand and crank must be -1 together")
+
+
+def check_broadcast_loop(bc: Any) -> Broadcast:
+    """The reference check_broadcast: a loop over BC_SPEC (tests compare the two)."""
     if type(bc) is not dict or bc.keys() != _BC_KEYS:
         raise WireError("broadcast has the wrong fields")
     for name, (kind, lo, hi) in BC_SPEC.items():
@@ -134,16 +184,12 @@ def check_broadcast(bc: Any) -> Broadcast:
             _bool(v, name)
         elif v not in ROLES:
             raise WireError("broadcast role unknown")
-    relayed = (bc["lh"], bc["lx"], bc["ly"])
-    if any(x is None for x in relayed) and not all(x is None for x in relayed):
-        raise WireError("lh, lx and ly must be all null or all numbers")
-    if (bc["lh"] is None) != (bc["lseq"] == -1):
-        raise WireError("lseq must be -1 exactly when lh is null")
-    if (bc["lh"] is None) != (bc["lid"] == -1):
-        raise WireError("lid must be -1 exactly when lh is null")
-    if (bc["cand"] == -1) != (bc["crank"] == -1):
-        raise WireError("cand and crank must be -1 together")
+    _check_relations(bc)
     return cast(Broadcast, bc)
+
+
+check_broadcast: Callable[[Any], Broadcast] = _broadcast_checker()
+"""Validate a broadcast map in place (ints standing for floats become floats)."""
 
 
 def _check_tel(tel: Any) -> Telemetry:
@@ -210,15 +256,29 @@ def encode_inbox(to: int, seq: int, tick: int, t: float, heading: float,
     (`encode(bc)` once per sender per tick, instead of once per recipient): the world's
     cost per tick drops from O(N * neighbours) to O(N) msgpack encodes. Decodes to the
     same dict (tests/test_wire.py)."""
-    head = encode({"schema": SCHEMA_VERSION, "kind": "in", "to": to, "seq": seq,
-                   "tick": tick, "t": t, "heading": heading, "det": det})
-    # head is a fixmap of 8 entries (0x88); make it 9 and append "bc": [[j, bc], ...]
-    parts = [b"\x89", head[1:], encode("bc"), _array_header(len(bc_ids))]
-    for j in bc_ids:
-        parts.append(b"\x92")
-        parts.append(encode(j))
-        parts.append(bc_bytes[j])
-    return b"".join(parts)
+    return encode_inbox_entries(to, seq, tick, t, heading, det,
+                                [bc_entry(j, bc_bytes[j]) for j in bc_ids])
+
+
+def bc_entry(j: int, bc: bytes) -> bytes:
+    """One pre-encoded entry [j, broadcast] of an inbox's "bc" list, from encode(bc)."""
+    return b"\x92" + encode(j) + bc
+
+
+# the inbox map's fixed keys, pre-encoded in the order of inbox_message (a fixmap of 9)
+_IN_HEAD = b"\x89" + b"".join(encode(x) for x in ("schema", SCHEMA_VERSION, "kind", "in", "to"))
+_IN_KEYS_ENC = [encode(k) for k in ("seq", "tick", "t", "heading", "det", "bc")]
+
+
+def encode_inbox_entries(to: int, seq: int, tick: int, t: float, heading: float,
+                         det: list[Any], entries: list[bytes]) -> bytes:
+    """`encode_inbox` with each broadcast entry given as `bc_entry` bytes (the world makes
+    one per sender per tick); det may hold tuples (msgpack writes them as arrays). The
+    keys are pre-encoded; each value is one msgpack encode."""
+    k = _IN_KEYS_ENC
+    return b"".join((_IN_HEAD, encode(to), k[0], encode(seq), k[1], encode(tick), k[2],
+                     encode(t), k[3], encode(heading), k[4], encode(det), k[5],
+                     _array_header(len(entries)), *entries))
 
 
 def decode_inbox(data: bytes, expect_to: int | None = None,
