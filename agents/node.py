@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import queue
 import sys
-import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 from agents.config import robot_config
 from agents.robot import Robot
@@ -64,43 +62,6 @@ def parse(argv: list[str] | None) -> NodeConfig:
                       a.restarted, a.idle_timeout, a.parent_pid)
 
 
-class InboxHandler:
-    """Answers each inbox where it arrives, on the subscriber's callback thread: decode, step,
-    publish. No hand-off to another thread (a queue and a wake-up of the main thread cost
-    ~0.1 ms per tick, docs/performance.md). The lock keeps one inbox at a time in the Robot
-    even if zenoh ever ran two callbacks at once. The put blocks at most for the one
-    outbox of the tick (lockstep sends one inbox per tick, and the next only after it)."""
-
-    def __init__(self, cfg: NodeConfig, robot: Robot, put: Callable[[bytes], None]) -> None:
-        self.cfg, self.robot, self.put = cfg, robot, put
-        self.lock = threading.Lock()
-        self.invalid = self.stale = 0
-        self.last_tick = -1
-        self.last_rx = time.monotonic()
-        self.canned: dict[str, Any] | None = None
-
-    def __call__(self, data: bytes) -> None:
-        with self.lock:
-            self.last_rx = time.monotonic()
-            try:
-                inbox = decode_inbox(data, expect_to=self.cfg.robot_id)
-            except WireError as exc:
-                self.invalid += 1
-                if self.invalid <= 5:
-                    print(f"robot {self.cfg.robot_id}: dropped an inbox: {exc}", file=sys.stderr)
-                return
-            if inbox["tick"] <= self.last_tick:
-                self.stale += 1
-                return
-            self.last_tick = inbox["tick"]
-            if self.cfg.spec.processes.noop:  # same message size, no robot work
-                canned = self.canned = self.canned or outbox_message(self.robot.step(inbox))
-                canned["tick"], canned["seq"] = inbox["tick"], canned["seq"] + 1
-                self.put(encode(canned))
-                return
-            self.put(encode(outbox_message(self.robot.step(inbox))))
-
-
 def run(cfg: NodeConfig) -> int:
     import zenoh
 
@@ -109,18 +70,15 @@ def run(cfg: NodeConfig) -> int:
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     robot = Robot(cfg.robot_id, robot_config(cfg.spec), cfg.spec.seed, leader=cfg.leader)
+    noop = cfg.spec.processes.noop
+    inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
     heard = [time.monotonic()]  # when the world's status was last heard
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
     pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
                                     congestion_control=zenoh.CongestionControl.BLOCK,
                                     express=False)  # batching is faster (docs/performance.md)
-    handler = InboxHandler(cfg, robot, pub.put)
-
-    def on_inbox(sample: zenoh.Sample) -> None:
-        if not stop.is_set():
-            handler(sample.payload.to_bytes())
-
-    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id), on_inbox)
+    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id),
+                                     lambda s: inbox_q.put(s.payload.to_bytes()))
 
     def on_status(sample: zenoh.Sample) -> None:
         try:
@@ -130,15 +88,44 @@ def run(cfg: NodeConfig) -> int:
         heard[0] = time.monotonic()  # the world is there, even if it serves us nothing
         if event in ("done", "failed"):
             stop.set()
+            inbox_q.put(None)
 
     status = session.declare_subscriber(keys.world_status(cfg.run), on_status)
     token = session.liveliness().declare_token(keys.alive_robot(cfg.run, cfg.robot_id))
+    invalid = stale = 0
+    canned: dict | None = None  # type: ignore[type-arg]
+    last_tick = -1
+    last_rx = time.monotonic()
     try:
-        while not stop.wait(0.2):
-            if time.monotonic() - max(handler.last_rx, heard[0]) > cfg.idle_timeout_s:
-                print(f"robot {cfg.robot_id}: no inbox for {cfg.idle_timeout_s} s, "
-                      "leaving", file=sys.stderr)
-                return 3
+        while not stop.is_set():
+            try:
+                data = inbox_q.get(timeout=0.2)
+            except queue.Empty:
+                if time.monotonic() - max(last_rx, heard[0]) > cfg.idle_timeout_s:
+                    print(f"robot {cfg.robot_id}: no inbox for {cfg.idle_timeout_s} s, "
+                          "leaving", file=sys.stderr)
+                    return 3
+                continue
+            if data is None:
+                break
+            last_rx = time.monotonic()
+            try:
+                inbox = decode_inbox(data, expect_to=cfg.robot_id)
+            except WireError as exc:
+                invalid += 1
+                if invalid <= 5:
+                    print(f"robot {cfg.robot_id}: dropped an inbox: {exc}", file=sys.stderr)
+                continue
+            if inbox["tick"] <= last_tick:
+                stale += 1
+                continue
+            last_tick = inbox["tick"]
+            if noop:  # same message size, no robot work
+                canned = canned or outbox_message(robot.step(inbox))
+                canned["tick"], canned["seq"] = inbox["tick"], canned["seq"] + 1
+                pub.put(encode(canned))
+                continue
+            pub.put(encode(outbox_message(robot.step(inbox))))
     finally:
         for obj in (token, status, sub, pub):
             try:
@@ -146,9 +133,9 @@ def run(cfg: NodeConfig) -> int:
             except Exception:  # noqa: BLE001 - already gone with the session
                 pass
         session.close()
-    if handler.invalid or handler.stale:
-        print(f"robot {cfg.robot_id}: {handler.invalid} invalid and {handler.stale} stale "
-              "inboxes dropped", file=sys.stderr)
+    if invalid or stale:
+        print(f"robot {cfg.robot_id}: {invalid} invalid and {stale} stale inboxes dropped",
+              file=sys.stderr)
     return 0
 
 
