@@ -324,9 +324,16 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "- PSS is sampled 3 s into each run's steady state. Robots are forked from a fork "
               "server (`agents.zygote`) that has imported numpy and the robot code but not "
               "zenoh, so those pages are shared.",
-              "- A robot answers its inbox on the Zenoh subscriber's callback thread "
-              "(`agents.node.InboxHandler`): no queue hand-off and wake-up of a second thread "
-              "per tick.",
+              "- A robot's Zenoh callback only queues its inbox; the robot's main thread "
+              "decodes, steps and publishes (a blocking put inside a Zenoh callback can starve "
+              "the receive thread). Answering on the callback thread measured ~18 % less robot "
+              "CPU per tick, and was reverted for that risk.",
+              "- Where spawn's time goes at N = 21: robot processes spend ~0.5 ms of CPU per "
+              "robot per tick against ~0.25 ms for the same robot step in simulate (the rest is "
+              "Zenoh's threads, the queue hand-off and decoding); 2 cores at 1.2 x simulate "
+              "would allow ~8 ms of CPU per tick in all, spawn uses ~14-16 ms. Closing that "
+              "needs fewer processes per robot (several robots per process) or a leaner "
+              "transport runtime; not done.",
               "- The world's sensing takes candidate pairs from a grid of sensor-range cells "
               "from 48 robots on (bit-identical to all pairs, tests/test_sensing.py); "
               "messages are encoded with one msgpack Packer per thread (`msgpack.packb` "
