@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -35,8 +36,11 @@ def run_dir_of(pid: int) -> Path | None:
     return None
 
 
-def spawn_run(out: Path, attacks: list[str], acl: bool = True,
-              probe: Any = None) -> tuple[int, dict[str, Any], dict[str, dict[str, Any]]]:
+def spawn_run(out: Path, attacks: list[str], acl: bool = True, probe: Any = None,
+              stop_early: bool = False) -> tuple[int, dict[str, Any], dict[str, dict[str, Any]]]:
+    """A spawn run with the given attackers; `stop_early`: end it politely (SIGTERM) once the
+    attackers have reported (without access control an attack can stall the run: a forged
+    liveliness token makes the world wait for a robot that is not there)."""
     env = {**os.environ, "PYTHONUNBUFFERED": "1", **({} if acl else {"BSO_BUS_ACL": "off"})}
     launcher = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", *RUN, "--out",
                                  str(out)], env=env, stdin=subprocess.DEVNULL)
@@ -56,6 +60,8 @@ def spawn_run(out: Path, attacks: list[str], acl: bool = True,
         for a, p in zip(attacks, procs, strict=True):
             o, _ = p.communicate(timeout=120)
             reports[a] = json.loads(o.strip().splitlines()[-1])
+        if stop_early and launcher.poll() is None:
+            launcher.send_signal(signal.SIGTERM)
         rc = launcher.wait(timeout=240)
         assert not rdir.exists()  # the credentials go with the run
     finally:
@@ -93,7 +99,7 @@ def test_without_access_control_the_attacks_bite(tmp_path: Path) -> None:
     """(A forged "done" bites too, sending every robot home: tests/test_faults.py showed it
     before access control; it would end this run before the others show.)"""
     _, s, rep = spawn_run(tmp_path / "o", ["crossput", "readinbox", "forgetoken", "admin"],
-                          acl=False)
+                          acl=False, stop_early=True)
     assert rep["readinbox"]["received"] > 0 and rep["admin"]["replies"] > 0
     m = s["messages"]
     assert m["duplicate"] + m["late"] > 0  # the spoofed outboxes reached the world
