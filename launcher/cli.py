@@ -161,9 +161,9 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
                               args.fixed_gains, 1.0 if args.error_filter is None
                               else args.error_filter, 0.1 if args.switch_margin is None
                               else args.switch_margin)
+        inboxes = getattr(args, "record_inboxes", None)  # None: not given; "all": every robot
         record = RecordSpec(not getattr(args, "no_record", False),
-                            getattr(args, "record_inboxes", None) or INBOXES_DEFAULT
-                            if getattr(args, "record_inboxes", 0) != "all" else None)
+                            None if inboxes == "all" else inboxes or INBOXES_DEFAULT)
         plan = plan_from_options(args.kill_leader_at, args.kill, args.drop, args.latency,
                                  args.jitter or 0, args.scenario) \
             if hasattr(args, "kill") else FaultPlan()

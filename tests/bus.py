@@ -108,3 +108,22 @@ def run_world_and_robots(ep: str, run: str, n: int, steps: int, out: Path,  # ty
     robots = start("launcher.cli", "robots", "--run", run, "--connect", ep, "--ids",
                    f"0-{n - 1}", "--spec", str(spec_path))
     return world, robots
+
+
+# -- network namespaces as hosts (tests/test_netns.py, tests/test_mesh.py) -------------------
+def sh(*cmd: str) -> None:
+    subprocess.run(cmd, check=True, capture_output=True)
+
+
+def listening(ns: str, port: int) -> bool:
+    """True once a TCP socket listens on `port` inside network namespace `ns`."""
+    p = subprocess.run(["ip", "netns", "exec", ns, "ss", "-Hltn", f"sport = :{port}"],
+                       capture_output=True, text=True)
+    return p.returncode == 0 and bool(p.stdout.strip())
+
+
+def in_ns(ns: str, *argv: str, **kw: Any) -> subprocess.Popen:  # type: ignore[type-arg]
+    """`launcher ARGV` inside network namespace `ns`."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "launcher.cli",
+                             *argv], env=env, stdin=subprocess.DEVNULL, **kw)

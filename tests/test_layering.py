@@ -44,23 +44,29 @@ def modules() -> list[Path]:
     return sorted(p for pkg in OURS for p in (ROOT / pkg).glob("*.py"))
 
 
-@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(ROOT)))
-def test_imports_follow_the_layers(path: Path) -> None:
+def violations(path: Path, root: Path = ROOT) -> list[str]:
+    """Every import of `path` that breaks the layers, one line each."""
     pkg = path.parent.name
-    rel = str(path.relative_to(ROOT))
+    rel = str(path.relative_to(root))
+    out = []
     for name, line in imports(path):
         top = name.split(".")[0]
-        if top in OURS:
-            assert top in ALLOWED[pkg], f"{rel}:{line} imports {name}: {pkg} may import " \
-                f"only {sorted(ALLOWED[pkg])}"
-        if top in IO_LIBS:
-            assert rel in ADAPTERS, f"{rel}:{line} imports {top}, but it is not an adapter"
+        if top in OURS and top not in ALLOWED[pkg]:
+            out.append(f"{rel}:{line} imports {name}: {pkg} may import only "
+                       f"{sorted(ALLOWED[pkg])}")
+        if top in IO_LIBS and rel not in ADAPTERS:
+            out.append(f"{rel}:{line} imports {top}, but it is not an adapter")
+    return out
+
+
+@pytest.mark.parametrize("path", modules(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_follow_the_layers(path: Path) -> None:
+    assert not violations(path)
 
 
 def test_the_test_can_fail(tmp_path: Path) -> None:
     bad = tmp_path / "agents" / "x.py"
     bad.parent.mkdir()
     bad.write_text("from world.world import World\nimport zenoh\n")
-    names = [n for n, _ in imports(bad)]
-    assert "world.world" in names and "zenoh" in names
-    assert "world" not in ALLOWED["agents"]
+    found = violations(bad, tmp_path)
+    assert len(found) == 2 and "imports world.world" in found[0] and "zenoh" in found[1]

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from bus import wait_until
+from bus import in_ns, listening, sh, stop, wait_until
 
 from launcher.engine import run_inprocess
 from model.spec import RunSpec, spec_for
@@ -34,9 +34,6 @@ pytestmark = [
 PORT = 7447
 SUBNET = "10.232.0"
 
-
-def sh(*cmd: str) -> None:
-    subprocess.run(cmd, check=True, capture_output=True)
 
 
 @contextmanager
@@ -67,28 +64,7 @@ def lan(count: int) -> Iterator[list[tuple[str, str]]]:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
-def listening(ns: str, port: int) -> bool:
-    p = subprocess.run(["ip", "netns", "exec", ns, "ss", "-Hltn", f"sport = :{port}"],
-                       capture_output=True, text=True)
-    return p.returncode == 0 and bool(p.stdout.strip())
 
-
-def in_ns(ns: str, *argv: str, **kw: Any) -> subprocess.Popen:  # type: ignore[type-arg]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "launcher.cli",
-                             *argv], env=env, stdin=subprocess.DEVNULL, **kw)
-
-
-def end(procs: list[subprocess.Popen]) -> None:  # type: ignore[type-arg]
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
 
 
 def thirds(n: int) -> list[str]:
@@ -130,7 +106,7 @@ def run_layout(hosts: list[tuple[str, str]], spec: RunSpec, out: Path, mesh: boo
         for r in robots:
             assert r.wait(timeout=30) == 0
     finally:
-        end(procs)
+        stop(procs)
     return dict(json.loads((out / "summary.json").read_text()))
 
 

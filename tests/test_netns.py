@@ -10,11 +10,10 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from bus import wait_until
+from bus import in_ns, listening, sh, stop, wait_until
 
 from launcher.engine import run_inprocess
 from model.spec import spec_for
@@ -25,9 +24,6 @@ pytestmark = [
                        reason="needs root and iproute2 to make network namespaces"),
 ]
 
-
-def sh(*cmd: str) -> None:
-    subprocess.run(cmd, check=True, capture_output=True)
 
 
 @pytest.fixture
@@ -51,17 +47,6 @@ def two_hosts():  # type: ignore[no-untyped-def]
         subprocess.run(["ip", "netns", "del", b], capture_output=True)
 
 
-def listening(ns: str, port: int) -> bool:
-    """True once a TCP socket listens on `port` inside network namespace `ns`."""
-    p = subprocess.run(["ip", "netns", "exec", ns, "ss", "-Hltn", f"sport = :{port}"],
-                       capture_output=True, text=True)
-    return p.returncode == 0 and bool(p.stdout.strip())
-
-
-def in_ns(ns: str, *argv: str) -> subprocess.Popen:  # type: ignore[type-arg]
-    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "launcher.cli",
-                             *argv], env=env, stdin=subprocess.DEVNULL)
 
 
 def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -80,15 +65,7 @@ def test_world_and_robots_in_different_namespaces(two_hosts, tmp_path: Path) -> 
         assert procs[1].wait(timeout=120) == 0
         assert procs[2].wait(timeout=30) == 0
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop(procs)
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["messages"]["delivered"] == n * steps
     ref = run_inprocess(spec_for(n, steps, 4), None)
