@@ -5,17 +5,19 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
+from agents.robot import BEHAVIOURS, CONTROLS, TUNINGS, RobotConfig, make_config
 from model.spec import BEHAVIOURS as SPEC_BEHAVIOURS
+from model.spec import CONTROLS as SPEC_CONTROLS
 from model.spec import TUNINGS as SPEC_TUNINGS
 from model.spec import RunSpec
 
-assert BEHAVIOURS == SPEC_BEHAVIOURS and TUNINGS == SPEC_TUNINGS, "spec and robot disagree"
+assert (BEHAVIOURS, TUNINGS, CONTROLS) == (SPEC_BEHAVIOURS, SPEC_TUNINGS, SPEC_CONTROLS), \
+    "spec and robot disagree"
 
 
 def robot_config(spec: RunSpec) -> RobotConfig:
     c = spec.control
-    cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter)
+    cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter, c.mode)
     if c.fixed_gains is not None:
         cfg = replace(cfg, fixed_gains=tuple(c.fixed_gains))
     if c.switch_margin != cfg.tuner.switch_margin:

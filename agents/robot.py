@@ -22,7 +22,7 @@ from agents.formation import Seen
 from agents.modes import CIRCLING, ON_SLOT, Mode, ModeEvent, initial_mode, next_mode
 from agents.pid import IncrementalPid
 from agents.route import LEADER_SPEED_MPS, RouteFollower, point_at, route_length, straight_route
-from agents.tuner import OnlineTuner, TrackState, TunerConfig
+from agents.tuner import GainBounds, OnlineTuner, TrackState, TunerConfig
 from model.geometry import L_D_M, LEFT, NO_SIDE, RIGHT, phi_d_for_side, relative_error
 from model.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
 
@@ -53,6 +53,16 @@ BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one th
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baselines (agents.pso)
+CONTROLS = ("paper", "robust")  # the paper's method as published; robust: docs/robust.md
+ROBUST_NOISE_WEIGHT = 4.0  # weight of the tuner's noisy rollout (agents.tuner)
+# the robust tuner searches this band round each gain of DEFAULT_FIXED_GAINS (a derivative
+# gain of 0 there may grow to ROBUST_KD_MAX): unbounded, BSO-OS picked large kd and ki that
+# a robot's own rollout rewards but that pass a target's jitter down a wing, amplified
+# (docs/robust.md)
+ROBUST_GAIN_BAND = (0.8, 1.2)
+ROBUST_KD_MAX = 0.05
+ROBUST_RANGE_SIGMAS = 3.0  # anti-collision keeps this many range-noise spreads more
+NOISE_SEED_KEY = 2  # spawn_key tail of a robot's noisy-rollout stream
 
 
 def robot_rng(seed: int, robot_id: int) -> np.random.Generator:
@@ -75,6 +85,7 @@ class RobotConfig:
     # weight of a new measurement of the slot error (x, y) against its prediction from the
     # last estimate, my own move and the slot velocity estimated; 1 = no filter (the paper)
     error_filter: float = 1.0
+    control: str = "paper"  # CONTROLS
 
     def __post_init__(self) -> None:
         if self.behaviour not in BEHAVIOURS:
@@ -87,15 +98,28 @@ class RobotConfig:
             raise ValueError("leader speed must be in (0, v_max]")
         if not 0 < self.error_filter <= 1:
             raise ValueError(f"error filter must be in (0, 1], got {self.error_filter}")
+        if self.control not in CONTROLS:
+            raise ValueError(f"unknown control {self.control!r}; choose {CONTROLS}")
+
+    @property
+    def robust(self) -> bool:
+        return self.control == "robust"
 
 
 def make_config(route: str = "straight", behaviour: str = "formation",
-                tuning: str = "bso", error_filter: float = 1.0) -> RobotConfig:
+                tuning: str = "bso", error_filter: float = 1.0,
+                control: str = "paper") -> RobotConfig:
     """The robot configuration of a run, from the options every engine shares."""
     from agents.route import named_route
 
+    tuner = TunerConfig()
+    if control == "robust":  # online tuning in a band round the validated fixed set
+        lo = tuple(ROBUST_GAIN_BAND[0] * g for g in DEFAULT_FIXED_GAINS)
+        hi = tuple(ROBUST_GAIN_BAND[1] * g if g > 0 else ROBUST_KD_MAX
+                   for g in DEFAULT_FIXED_GAINS)
+        tuner = TunerConfig(noise_weight=ROBUST_NOISE_WEIGHT, bounds=GainBounds(lo, hi))
     return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning,
-                       error_filter=error_filter)
+                       error_filter=error_filter, control=control, tuner=tuner)
 
 
 class SlotVelocityEstimator:
@@ -148,8 +172,15 @@ class Robot:
         self.target: int | None = None
         self.target_dist = math.inf
         self.pid = IncrementalPid(cfg.v_max_mps, cfg.w_max_rps)
+        noise_rng = None
+        if cfg.robust:
+            noise_rng = np.random.default_rng(np.random.SeedSequence(
+                seed, spawn_key=(ROBOT_SEED_KEY, robot_id, NOISE_SEED_KEY)))
         self.tuner = (OnlineTuner(cfg.tuner, self.rng, cfg.dt_s, cfg.v_max_mps, cfg.w_max_rps,
-                                  cfg.tuning) if cfg.tuning != "fixed" else None)
+                                  cfg.tuning, noise_rng) if cfg.tuning != "fixed" else None)
+        self.ranges: dict[int, tuple[int, float, float]] = {}  # robust: id -> (tick, r1, r2)
+        self.range_var = 0.0  # robust: estimated variance of a sensed range (m^2)
+
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
         self.gains: np.ndarray | None = None
@@ -211,6 +242,9 @@ class Robot:
         near = [(s.range_m, s.bearing_rad) for s in seen]
         # noisy sensing (filter on): the speed cap keeps AVOID_SIGMAS noise spreads more
         extra = AVOID_SIGMAS * math.sqrt(self.noise_var) if self.cfg.error_filter < 1.0 else 0.0
+        if self.cfg.robust:
+            self._track_ranges(seen, tick)
+            extra = max(extra, ROBUST_RANGE_SIGMAS * math.sqrt(self.range_var))
         v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing,
                                extra)
         self.pid.applied(v, w)
@@ -220,6 +254,18 @@ class Robot:
         self.last_heading = heading
         self.seq += 1
         return self._outbox(inbox["tick"], v, w, heading)
+
+    def _track_ranges(self, seen: list[Seen], tick: int) -> None:
+        """Robust mode: the spread of sensed ranges, from second differences of each
+        neighbour's range on successive ticks (white noise of variance s^2 gives second
+        differences of variance 6 s^2; smooth relative motion adds almost nothing in 0.1 s)."""
+        for s in seen:
+            prev = self.ranges.get(s.id)
+            if prev is not None and prev[0] == tick - 1 and math.isfinite(prev[2]):
+                d2 = s.range_m - 2.0 * prev[1] + prev[2]
+                self.range_var += NOISE_EMA * (d2 * d2 / 6.0 - self.range_var)
+            r2 = prev[1] if prev is not None and prev[0] == tick - 1 else math.nan
+            self.ranges[s.id] = (tick, s.range_m, r2)
 
     def _seen_held(self, inbox: dict[str, Any]) -> list[Seen]:
         """Neighbours, with the last broadcast heard from each kept for BC_HOLD_TICKS when
@@ -396,8 +442,11 @@ class Robot:
             return self._reapproach(e)
         gains = self.fixed
         if self.tuner is not None:
+            sd = math.sqrt(self.noise_var * self.cfg.error_filter / (2.0 - self.cfg.error_filter)) \
+                if self.cfg.robust else 0.0
             self.tuner.update(TrackState(e, self.pid.e1, self.pid.e2, self.pid.v_prev,
-                                         self.pid.w_prev, self.vel_est.vel, self.vel_est.turn))
+                                         self.pid.w_prev, self.vel_est.vel, self.vel_est.turn,
+                                         sd))
             gains = self.tuner.gains
         self.gains = gains
         self.last_error = e

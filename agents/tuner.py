@@ -60,6 +60,11 @@ class TunerConfig:
     disturbance_weight: float = 0.3
     switch_margin: float = 0.1  # BSO's best replaces the gains in use when 10 % better
     bounds: GainBounds = field(default_factory=GainBounds)
+    # --control robust: weight of a third rollout in which the PID sees its error plus
+    # measurement noise of the spread the robot estimated (TrackState.noise_sd), the same
+    # draws for every candidate of one update: a candidate that amplifies noise scores worse
+    # (0: off, the paper's evaluation)
+    noise_weight: float = 0.0
 
     def bso_config(self) -> BsoConfig:
         return BsoConfig(
@@ -80,6 +85,7 @@ class TrackState:
     w_prev: float
     slot_vel: tuple[float, float]  # estimated slot velocity (m/s) in the follower frame
     slot_turn: float  # estimated slot turn rate (rad/s)
+    noise_sd: float = 0.0  # estimated spread of the measured e_x, e_y (m); robust mode only
 
 
 def rollout_cost(
@@ -92,10 +98,13 @@ def rollout_cost(
     theta_weight: float,
     offset: np.ndarray | None = None,
     velocity_weight: float = 0.0,
+    meas_noise: np.ndarray | None = None,
 ) -> np.ndarray:
     """Mean tracking cost of `horizon` steps of eqs. (1) + (11)-(14) per gain row.
 
     gains: (c, 9). offset: (c, 3) constant slot offsets (a disturbance), or None.
+    meas_noise: (horizon + 2, 3) noise added to what the PID sees of e(k-2) .. e(k+H-1)
+    (the same for every row; the cost is still scored on the noise-free error), or None.
     Positions are complex numbers (x + iy) in the frame of the follower at step k. The PID
     increment is written as A e(k) + B e(k-1) + C e(k-2) with A = kp + ki + kd,
     B = -(kp + 2 kd), C = kd: the same sum as eq. (11), fewer array operations.
@@ -119,7 +128,11 @@ def rollout_cost(
     vel_err = np.zeros(c)  # sum of |robot velocity - slot velocity|^2
     slot_v = st.slot_vel[0] + 1j * st.slot_vel[1]
     for j in range(horizon):
-        U = A * E + B * E1 + C * E2
+        if meas_noise is None:
+            U = A * E + B * E1 + C * E2
+        else:
+            n2, n1, n0 = meas_noise[j], meas_noise[j + 1], meas_noise[j + 2]
+            U = A * (E + n0[:, None]) + B * (E1 + n1[:, None]) + C * (E2 + n2[:, None])
         v = np.minimum(np.maximum(v + U[0], 0.0), v_max)
         w = np.minimum(np.maximum(w + U[1] + U[2], -w_max), w_max)
         step = v * h
@@ -161,8 +174,12 @@ class OnlineTuner:
     `rollout_cost` on the robot's current state."""
 
     def __init__(self, cfg: TunerConfig, rng: np.random.Generator, dt_s: float,
-                 v_max: float, w_max: float, method: str = "bso") -> None:
+                 v_max: float, w_max: float, method: str = "bso",
+                 noise_rng: np.random.Generator | None = None) -> None:
         self.cfg = cfg
+        # draws of the noisy rollout (noise_weight > 0): a stream of their own, so the
+        # optimizer's own draws are those of the paper's evaluation given the same scores
+        self.noise_rng = noise_rng
         self.dt_s, self.v_max, self.w_max = dt_s, v_max, w_max
         self.bso = make_optimizer(cfg, method, rng)  # named for the paper's optimizer
         self.started = False
@@ -188,8 +205,18 @@ class OnlineTuner:
             off[m:] = cfg.disturbance
             cost = rollout_cost(both, st, self.dt_s, self.v_max, self.w_max,
                                 cfg.horizon_steps, cfg.theta_weight, off, cfg.velocity_weight)
-            return cost[:m] + cfg.disturbance_weight * cost[m:]
+            f = cost[:m] + cfg.disturbance_weight * cost[m:]
+            if noise is not None:
+                f = f + cfg.noise_weight * rollout_cost(
+                    g, st, self.dt_s, self.v_max, self.w_max, cfg.horizon_steps,
+                    cfg.theta_weight, None, cfg.velocity_weight, noise)
+            return f
 
+        noise = None
+        if cfg.noise_weight > 0.0 and st.noise_sd > 0.0 and self.noise_rng is not None:
+            noise = self.noise_rng.standard_normal((cfg.horizon_steps + 2, 3))
+            noise[:, :2] *= st.noise_sd
+            noise[:, 2] = 0.0  # e_theta: compass and broadcast heading, not sensed
         return evaluate
 
     def update(self, st: TrackState) -> None:

@@ -24,8 +24,10 @@ from model.faultplan import FaultError, FaultPlan, plan_from_options
 from model.routes import ROUTE_NAMES
 from model.spec import (
     BEHAVIOURS,
+    CONTROLS,
     INBOXES_DEFAULT,
     MAX_ROBOTS,
+    ROBUST_ERROR_FILTER,
     TUNINGS,
     ClockSpec,
     ControlSpec,
@@ -33,6 +35,7 @@ from model.spec import (
     RecordSpec,
     RunSpec,
     SpecError,
+    default_filter,
 )
 
 
@@ -97,6 +100,11 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    help="online tuners adopt the optimizer's best gains when they are this "
                    "much better than the gains in use (default 0.1; 0: every update, as in the "
                    "paper's Algorithm 3)")
+    p.add_argument("--control", choices=CONTROLS, default=None,
+                   help="paper: the published method exactly (default); robust: noise-aware "
+                   "tuning in a band round a validated gain set, the slot-error filter on "
+                   f"(--error-filter default {ROBUST_ERROR_FILTER}), a range-noise margin in "
+                   "anti-collision (docs/robust.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -127,7 +135,7 @@ def _gains(text: str) -> tuple[float, ...]:
 SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route", "--route"),
                 ("behaviour", "--behaviour"), ("tuning", "--tuning"),
                 ("fixed_gains", "--fixed-gains"), ("error_filter", "--error-filter"),
-                ("switch_margin", "--switch-margin"),
+                ("switch_margin", "--switch-margin"), ("control", "--control"),
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
@@ -157,10 +165,11 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
     if args.fixed_gains is not None and args.tuning != "fixed":
         _fail("--fixed-gains needs --tuning fixed")
     try:
+        mode = args.control or "paper"
         control = ControlSpec(args.behaviour or "formation", args.tuning or "bso",
-                              args.fixed_gains, 1.0 if args.error_filter is None
+                              args.fixed_gains, default_filter(mode) if args.error_filter is None
                               else args.error_filter, 0.1 if args.switch_margin is None
-                              else args.switch_margin)
+                              else args.switch_margin, mode)
         inboxes = getattr(args, "record_inboxes", None)  # None: not given; "all": every robot
         record = RecordSpec(not getattr(args, "no_record", False),
                             None if inboxes == "all" else inboxes or INBOXES_DEFAULT)

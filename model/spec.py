@@ -28,6 +28,14 @@ from model.routes import ROUTE_NAMES
 SPEC_SCHEMA = 1  # bump when a field changes meaning
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baseline online tuners
+CONTROLS = ("paper", "robust")
+ROBUST_ERROR_FILTER = 0.3  # --control robust: the slot-error filter unless one is given
+
+
+def default_filter(mode: str) -> float:
+    """The slot-error filter weight of a control mode when none is given: 1 (no filter,
+    the paper's) for paper, ROBUST_ERROR_FILTER for robust."""
+    return ROBUST_ERROR_FILTER if mode == "robust" else 1.0
 MAX_ROBOTS = 1000  # the CLI's bound (a larger start is refused by placement, one line)
 INBOXES_DEFAULT = (0, 1)  # robots whose inbox lines the recording draws: the leader, robot 1
 GAINS = 9  # kp, ki, kd for each of x, y, theta (eqs. 11-14)
@@ -47,6 +55,7 @@ class ControlSpec:
     error_filter: float = 1.0  # weight of a new slot-error measurement; 1 = no filter (paper)
     switch_margin: float = 0.1  # online tuners: adopt the optimizer's best when this much
     # better than the gains in use (0: every update, the paper's Algorithm 3)
+    mode: str = "paper"  # --control: paper, the published method; robust (docs/robust.md)
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,7 @@ class RunSpec:
         c = self.control
         _choice("control.behaviour", c.behaviour, BEHAVIOURS)
         _choice("control.tuning", c.tuning, TUNINGS)
+        _choice("control.mode", c.mode, CONTROLS)
         if c.fixed_gains is not None and (len(c.fixed_gains) != GAINS or not all(
                 _finite(g) and g >= 0 for g in c.fixed_gains)):
             raise SpecError(f"control.fixed_gains must be {GAINS} finite numbers >= 0, got "
@@ -123,7 +133,8 @@ class RunSpec:
         c = self.control
         return {"n_robots": self.n, "steps": self.steps, "seed": self.seed, "dt_s": DT_S,
                 "route": self.route, "behaviour": c.behaviour, "tuning": c.tuning,
-                "error_filter": c.error_filter, "switch_margin": c.switch_margin}
+                "error_filter": c.error_filter, "switch_margin": c.switch_margin,
+                "control": c.mode}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -268,9 +279,12 @@ def spec_for(n: int, steps: int, seed: int, route: str = "straight", *,
              inboxes: tuple[int, ...] | None = INBOXES_DEFAULT, rate_hz: float | None = None,
              **control: Any) -> RunSpec:
     """A checked spec in one call, for scripts and tests: `control` takes ControlSpec's
-    fields (behaviour, tuning, fixed_gains, error_filter); recording is off unless asked."""
+    fields (behaviour, tuning, fixed_gains, error_filter, switch_margin, mode; error_filter
+    defaults to the mode's, default_filter); recording is off unless asked."""
     if "fixed_gains" in control and control["fixed_gains"] is not None:
         control["fixed_gains"] = tuple(control["fixed_gains"])
+    if "error_filter" not in control:
+        control["error_filter"] = default_filter(control.get("mode", "paper"))
     return RunSpec(n=n, steps=steps, seed=seed, route=route, control=ControlSpec(**control),
                    faults=faults or FaultPlan(), clock=ClockSpec(rate_hz),
                    record=RecordSpec(record, inboxes)).check()
