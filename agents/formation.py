@@ -68,14 +68,6 @@ def side_from_leader(leader: Seen, own_heading: float, leader_heading: float) ->
     return LEFT if lateral > 0.0 else RIGHT
 
 
-def side_of_offset(offset_m: tuple[float, float], leader_heading: float) -> int:
-    """LEFT if the leader, `offset_m` (compass frame) from me, has me left of its heading
-    line, else RIGHT: side_from_leader for a leader known only through relays."""
-    dx, dy = offset_m
-    lateral = -(-dx * math.sin(leader_heading) + dy * math.cos(leader_heading))
-    return LEFT if lateral > 0.0 else RIGHT
-
-
 def relay_source(neighbours: list[Seen]) -> Seen | None:
     """The neighbour to take the leader heading from: the freshest leader stamp ("lseq",
     the leader's own sequence number as relayed), then fewest hops, then nearest, then id.

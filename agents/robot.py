@@ -62,6 +62,14 @@ ROBUST_NOISE_WEIGHT = 4.0  # weight of the tuner's noisy rollout (agents.tuner)
 ROBUST_GAIN_BAND = (0.8, 1.2)
 ROBUST_KD_MAX = 0.05
 ROBUST_RANGE_SIGMAS = 3.0  # anti-collision keeps this many range-noise spreads more
+STILL_FILTER = 0.05  # robust: the slot-error filter's weight while the swarm stands still
+SETTLE_TOL_M = 0.01  # robust, at a still slot: an offset beyond this (or SETTLE_SIGMAS
+SETTLE_SIGMAS = 3.0  # spreads of the measured error) for SETTLE_TICKS is driven out
+SETTLE_TICKS = 20
+SETTLE_DONE = 0.5  # ... until within this share of the tolerance
+SETTLE_MPS = 0.1  # at this speed at most
+SETTLE_FACING_RAD = 0.15  # turning on the spot first until the slot is this near ahead
+SETTLE_ALIGNED_RAD = 0.03  # and at the end until facing the slot's heading this closely
 NOISE_SEED_KEY = 2  # spawn_key tail of a robot's noisy-rollout stream
 
 
@@ -180,6 +188,8 @@ class Robot:
                                   cfg.tuning, noise_rng) if cfg.tuning != "fixed" else None)
         self.ranges: dict[int, tuple[int, float, float]] = {}  # robust: id -> (tick, r1, r2)
         self.range_var = 0.0  # robust: estimated variance of a sensed range (m^2)
+        self.settling = False  # robust: driving out an offset at a still slot (_settle)
+        self.settle_ticks = 0
 
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
@@ -411,6 +421,11 @@ class Robot:
             return self._untracked(lh, heading, seen)  # a straggler: head back, dead-reckoned
         self.target_dist = tgt.range_m
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
+        if self.cfg.robust and self.route_over() and self.leader_heading is not None:
+            # the swarm stands still: every slot is laid out along the leader's heading (the
+            # paper: the target's), so a target turning on the spot to settle (below) does
+            # not swing the slot of every robot behind it
+            th_t = self.leader_heading
         e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
                            phi_d_for_side(self.side))
         cmd = self._track(e, th_t, heading, new_target=new)
@@ -440,10 +455,14 @@ class Robot:
         self.vel_est.update(e_raw, slot_heading, self.pid.v_prev, dtheta, self.cfg.dt_s)
         if self._slot_unreachable(e):
             return self._reapproach(e)
+        if self.cfg.robust:
+            cmd = self._settle(e)
+            if cmd is not None:
+                self.last_error = e
+                return cmd
         gains = self.fixed
         if self.tuner is not None:
-            sd = math.sqrt(self.noise_var * self.cfg.error_filter / (2.0 - self.cfg.error_filter)) \
-                if self.cfg.robust else 0.0
+            sd = self._spread_m() if self.cfg.robust else 0.0
             self.tuner.update(TrackState(e, self.pid.e1, self.pid.e2, self.pid.v_prev,
                                          self.pid.w_prev, self.vel_est.vel, self.vel_est.turn,
                                          sd))
@@ -459,11 +478,57 @@ class Robot:
             v = 0.0  # noisy sensing, still slot, not clearly behind it: do not creep past it
         return (v, w)
 
+    def _settle(self, e: tuple[float, float, float]) -> tuple[float, float] | None:
+        """Robust mode, at a still slot: remove an offset that tracking cannot (a unicycle
+        that cannot reverse has no way to close a lateral or a backward offset by the PID).
+        After SETTLE_TICKS off by more than the tolerance, turn on the spot towards the
+        slot, drive to it slowly, turn on the spot to the slot's heading; None: not settling
+        (the PID's command stands)."""
+        still = (self.route_over() and self.vel_est.samples >= VEL_WARMUP_SAMPLES
+                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
+        if not (still and self.formed):
+            self.settle_ticks, self.settling = 0, False
+            return None
+        tol = max(SETTLE_TOL_M, SETTLE_SIGMAS * self._spread_m())
+        dist = math.hypot(e[0], e[1])
+        off = abs(e[1]) > tol or e[0] < -tol
+        if not self.settling:
+            self.settle_ticks = self.settle_ticks + 1 if off else 0
+            if self.settle_ticks < SETTLE_TICKS:
+                return None
+            self.settling, self.settle_ticks = True, 0
+        w_max = self.cfg.w_max_rps
+        if dist > SETTLE_DONE * tol:
+            brg = math.atan2(e[1], e[0])
+            w = max(-w_max, min(w_max, HEADING_GAIN * brg))
+            if abs(brg) > SETTLE_FACING_RAD:
+                return (0.0, w)  # face the slot first
+            self.goal_bearing = brg
+            return (min(SETTLE_MPS, dist), w)
+        if abs(e[2]) > SETTLE_ALIGNED_RAD:  # there: face the slot's way
+            return (0.0, max(-w_max, min(w_max, HEADING_GAIN * e[2])))
+        self.settling = False
+        self.pid.reset_history(e)
+        return (0.0, 0.0)
+
+    def _weight(self) -> float:
+        """The slot-error filter's weight of a new measurement: cfg.error_filter; in robust
+        mode STILL_FILTER while the swarm stands still (nothing moves that the prediction
+        does not model, so a long average costs no lag and cuts the noise ~2.4 x more)."""
+        if self.cfg.robust and self.route_over() and self.vel_est.samples >= \
+                VEL_WARMUP_SAMPLES and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS:
+            return min(self.cfg.error_filter, STILL_FILTER)
+        return self.cfg.error_filter
+
+    def _spread_m(self) -> float:
+        """Spread of the filtered slot error, from the measured innovation spread (an
+        exponential filter of weight A keeps sqrt(A / (2 - A)))."""
+        a = self._weight()
+        return math.sqrt(self.noise_var * a / (2.0 - a))
+
     def _deadband_m(self) -> float:
-        """DEADBAND_SIGMAS times the spread of the filtered slot error, from the measured
-        innovation spread (an exponential filter of weight A keeps sqrt(A / (2 - A)))."""
-        a = self.cfg.error_filter
-        return DEADBAND_SIGMAS * math.sqrt(self.noise_var * a / (2.0 - a))
+        """DEADBAND_SIGMAS times the spread of the filtered slot error."""
+        return DEADBAND_SIGMAS * self._spread_m()
 
     def _filtered(self, e: tuple[float, float, float], prev: tuple[float, float, float],
                   dtheta: float) -> tuple[float, float, float]:
@@ -476,7 +541,7 @@ class Robot:
         y = prev[1] + self.vel_est.vel[1] * dt
         c, s = math.cos(dtheta), math.sin(dtheta)
         px, py = c * x + s * y, -s * x + c * y
-        a = self.cfg.error_filter
+        a = self._weight()
         dx, dy = e[0] - px, e[1] - py
         self.noise_var += NOISE_EMA * (0.5 * (dx * dx + dy * dy) - self.noise_var)
         return (px + a * dx, py + a * dy, e[2])
