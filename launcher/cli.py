@@ -583,6 +583,12 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
     ex.add_argument("--quiet", action="store_true", help="no progress bar")
     ex.add_argument("--replot", action="store_true",
                     help="only redraw the figures and results.md of a finished --out DIR")
+    ex.add_argument("--cases", default=None, metavar="A,B",
+                    help="robustness: the cases to run (default: all but the slow ones; "
+                    "docs/robust.md)")
+    ex.add_argument("--controllers", default=None, metavar="A,B",
+                    help="robustness: the controllers to compare (default paper, "
+                    "paper+filter, robust, robust fixed)")
     ex.set_defaults(func=cmd_experiment)
 
 
@@ -599,6 +605,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     if args.name == "optimizers":  # launcher/optimizers.py: paired seeds 1..runs
         return _optimizers(args)
+    if args.name == "robustness":
+        return _robustness(args)
     if args.name == "faults":  # the fault suite (launcher/faultexp.py), seeds 1..runs
         if args.sizes not in (None, (11,)) or args.steps or args.replot:
             sys.stderr.write("launcher: error: experiment faults runs its own scenarios "
@@ -624,6 +632,35 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return run_experiment(ExperimentConfig(
         name=args.name, out=out, runs=runs, sizes=sizes, jobs=jobs, engine=args.engine,
         steps=args.steps, quiet=args.quiet, command=cmd))
+
+
+def _robustness(args: argparse.Namespace) -> int:
+    import os
+
+    from launcher import robustness as rb
+
+    if args.engine != "inprocess" or args.replot:
+        _fail("experiment robustness runs in-process and has no --replot")
+    cases = tuple(args.cases.split(",")) if args.cases else rb.DEFAULT_CASES
+    ctls = tuple(args.controllers.split(",")) if args.controllers else rb.DEFAULT_CONTROLLERS
+    sizes = args.sizes or (11, 21)
+    runs = args.runs or 10
+    try:
+        plan = rb.plan(cases, ctls, sizes, runs, args.steps)
+    except ValueError as exc:
+        _fail(str(exc))
+    out = args.out or Path("runs") / "experiment-robustness"
+    jobs = args.jobs or os.cpu_count() or 1
+    cmd = (f"launcher experiment robustness --cases '{','.join(cases)}' --controllers "
+           f"'{','.join(ctls)}' --sizes {','.join(map(str, sizes))} --runs {runs}"
+           + (f" --steps {args.steps}" if args.steps else ""))
+    progress = None if args.quiet else Progress(len(plan), "robustness")
+    rows = rb.run_all(plan, jobs, lambda k, n: progress.update(k) if progress else None)
+    if progress:
+        progress.close()
+    rb.write(out, rows, cmd)
+    print(f"{len(rows)} runs; table in {out}/robustness.md, figure {out}/robustness.png")
+    return 0
 
 
 def _optimizers(args: argparse.Namespace) -> int:

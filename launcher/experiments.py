@@ -37,14 +37,16 @@ from launcher.progress import Progress
 from model.faultplan import Arrive, Crash, FaultPlan, Noise
 from model.spec import RunSpec, spec_for
 
-EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults", "optimizers")
+EXPERIMENTS = ("formation", "uturn", "scalability", "baselines", "faults", "optimizers",
+               "robustness")
 ENGINES = ("inprocess", "distributed")
 DT_S = 0.1  # control step of every run (world.kinematics.DT_S)
 PAPER_SIZES = (5, 7, 9, 11, 13, 15, 17, 19, 21, 31, 41, 51)  # section V.D
 DEFAULT_SIZES = {"formation": (11,), "uturn": (11,), "scalability": PAPER_SIZES,
-                 "baselines": (11, 21), "faults": (11,), "optimizers": (11, 21)}
+                 "baselines": (11, 21), "faults": (11,), "optimizers": (11, 21),
+                 "robustness": (11, 21)}
 DEFAULT_RUNS = {"formation": 10, "uturn": 10, "scalability": 10, "baselines": 5, "faults": 3,
-                "optimizers": 20}
+                "optimizers": 20, "robustness": 10}
 SERIES_EVERY_STEPS = 10  # series.csv keeps one sample per second of simulated time
 CONVERGED_M = 0.1  # world.metrics.CONVERGED_ERROR_M: "formed" for the transient metrics
 

@@ -1,0 +1,237 @@
+"""`launcher experiment robustness`: the paper's control against `--control robust` (and the
+other tuners) under realistic sensing and repeated faults (docs/robust.md).
+
+    launcher experiment robustness [--sizes 11,21] [--runs R] [--jobs J] [--cases a,b]
+        [--out DIR]
+
+A case is a named fault plan and route (CASES); every case runs for every size, every
+controller (CONTROLLERS: control mode x tuning) and seeds 1..R, in-process. Per run: did it
+converge (the swarm-mean true error stays below 0.1 m to the end), the mean error after
+convergence (steps from convergence to the end), the tail error (last 100 steps), the
+minimum separation, whether the final follow graph is a valid V. Out: DIR/runs.csv,
+DIR/table.csv, DIR/robustness.md and DIR/robustness.png.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from launcher.engine import run_inprocess
+from launcher.experiments import steps_for
+from model.faultplan import Crash, Drop, Fault, FaultPlan, Noise, Partition
+from model.spec import spec_for
+
+BEARING_PER_RANGE = 0.4  # rad of bearing sigma per m of range sigma (5 cm -> 0.02 rad)
+CONTROLLERS = {  # label -> (control mode, tuning)
+    "paper": ("paper", "bso"),
+    "paper+filter": ("paper", "bso"),  # the paper's with the slot-error filter (0.3)
+    "paper fixed": ("paper", "fixed"),
+    "robust": ("robust", "bso"),
+    "robust fixed": ("robust", "fixed"),
+    "robust pso": ("robust", "pso"),
+}
+DEFAULT_CONTROLLERS = ("paper", "paper+filter", "robust", "robust fixed")
+LEADER_GAP_STEPS = 50  # repeated leader losses: 5 s apart
+
+
+def _noise(sigma_m: float) -> tuple[Fault, ...]:
+    return (Noise(0, sigma_m, BEARING_PER_RANGE * sigma_m),) if sigma_m else ()
+
+
+def _leader_losses(k: int, first: int) -> tuple[Fault, ...]:
+    return tuple(Crash(first + j * LEADER_GAP_STEPS, "leader") for j in range(k))
+
+
+def _halves(n: int) -> tuple[tuple[int, ...], ...]:
+    """The robots split by id into two groups (the leader with the lower half)."""
+    return (tuple(range(0, (n + 1) // 2)), tuple(range((n + 1) // 2, n)))
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    route: str
+    plan: Callable[[int, int], tuple[Fault, ...]]  # (n, steps) -> faults
+
+
+CASES = {
+    "clean": Case("clean", "straight", lambda n, s: ()),
+    "noise-2cm": Case("noise-2cm", "straight", lambda n, s: _noise(0.02)),
+    "noise-5cm": Case("noise-5cm", "straight", lambda n, s: _noise(0.05)),
+    "noise-10cm": Case("noise-10cm", "straight", lambda n, s: _noise(0.10)),
+    "loss-10": Case("loss-10", "straight", lambda n, s: (Drop(0, 0.1),)),
+    "loss-30": Case("loss-30", "straight", lambda n, s: (Drop(0, 0.3),)),
+    "noise-5cm+loss-10": Case("noise-5cm+loss-10", "straight",
+                              lambda n, s: _noise(0.05) + (Drop(0, 0.1),)),
+    "2 leader losses": Case("2 leader losses", "uturn",
+                            lambda n, s: _leader_losses(2, s // 3)),
+    "3 leader losses": Case("3 leader losses", "uturn",
+                            lambda n, s: tuple(Crash(s * j // 4, "leader") for j in (1, 2, 3))),
+    "partition healed en route": Case(
+        "partition healed en route", "straight",
+        lambda n, s: (Partition(200, _halves(n), 500),)),
+    "partition healed after": Case(
+        "partition healed after", "straight",
+        lambda n, s: (Partition(200, _halves(n), 1000),)),
+}
+DEFAULT_CASES = ("clean", "noise-2cm", "noise-5cm", "noise-10cm", "loss-10", "loss-30",
+                 "noise-5cm+loss-10", "2 leader losses", "partition healed after")
+
+
+@dataclass(frozen=True)
+class Run:
+    case: str
+    controller: str
+    n: int
+    seed: int
+    steps: int
+
+
+def plan(cases: tuple[str, ...], controllers: tuple[str, ...], sizes: tuple[int, ...],
+         runs: int, steps: int | None = None) -> list[Run]:
+    for c in cases:
+        if c not in CASES:
+            raise ValueError(f"unknown case {c!r}; cases: {', '.join(CASES)}")
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ValueError(f"unknown controller {c!r}; controllers: {', '.join(CONTROLLERS)}")
+    return [Run(c, k, n, seed, steps or steps_for(n, CASES[c].route))
+            for c in cases for n in sizes for k in controllers for seed in range(1, runs + 1)]
+
+
+def run_one(r: Run) -> dict[str, Any]:
+    case = CASES[r.case]
+    mode, tuning = CONTROLLERS[r.controller]
+    extra: dict[str, Any] = {"error_filter": 0.3} if r.controller == "paper+filter" else {}
+    spec = spec_for(r.n, r.steps, r.seed, case.route,
+                    faults=FaultPlan(case.plan(r.n, r.steps)), mode=mode, tuning=tuning, **extra)
+    with tempfile.TemporaryDirectory(prefix="robustness-") as tmp:
+        s = run_inprocess(spec, Path(tmp))
+        with open(Path(tmp) / "swarm.csv") as f:
+            series = [float(row["mean_err"]) for row in csv.DictReader(f)]
+    return {"case": r.case, "controller": r.controller, "n": r.n, "seed": r.seed,
+            "steps": r.steps, **row_of(s, series)}
+
+
+def row_of(s: dict[str, Any], series: list[float]) -> dict[str, Any]:
+    """A run's row from its summary and its swarm-mean error series (swarm.csv)."""
+    conv = s.get("convergence_step")
+    after = None if conv is None else _mean(series[conv:])
+    return {"converged": conv is not None, "convergence_s": None if conv is None else conv / 10,
+            "error_after_m": after, "tail_error_m": s.get("mean_error_m"),
+            "min_separation_m": s.get("min_separation_m"), "valid_v": bool(s.get("valid_v")),
+            "problems": "; ".join(s.get("v_problems") or [])[:200]}
+
+
+def run_all(runs: list[Run], jobs: int, on_done: Callable[[int, int], None]) -> list[dict]:
+    order = sorted(range(len(runs)), key=lambda i: -runs[i].n * runs[i].steps)
+    rows: dict[int, dict[str, Any]] = {}
+    ctx = multiprocessing.get_context("forkserver")
+    with ctx.Pool(max(1, min(jobs, len(runs)))) as pool:
+        it = pool.imap_unordered(_indexed, [(i, runs[i]) for i in order])
+        for k, (i, row) in enumerate(it):
+            rows[i] = row
+            on_done(k + 1, len(runs))
+    return [rows[i] for i in range(len(runs))]
+
+
+def _indexed(a: tuple[int, Run]) -> tuple[int, dict[str, Any]]:
+    return a[0], run_one(a[1])
+
+
+def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One line per (case, n, controller): counts and means over seeds."""
+    groups: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault((r["case"], r["n"], r["controller"]), []).append(r)
+    table = []
+    for (case, n, ctl), rs in groups.items():
+        conv = [r for r in rs if r["converged"]]
+        after = [r["error_after_m"] for r in conv if r["error_after_m"] is not None]
+        seps = [r["min_separation_m"] for r in rs if r["min_separation_m"] is not None]
+        table.append({
+            "case": case, "n": n, "controller": ctl, "runs": len(rs), "converged": len(conv),
+            "error_after_mean_m": _mean(after), "error_after_max_m": max(after, default=None),
+            "valid_v": sum(r["valid_v"] for r in rs),
+            "min_separation_m": min(seps, default=None),
+            "meets": (len(conv) >= math.ceil(0.9 * len(rs)) and bool(after)
+                      and max(after) <= 0.05 and min(seps, default=0) >= 0.5)})
+    return table
+
+
+def _mean(v: list[float]) -> float | None:
+    return sum(v) / len(v) if v else None
+
+
+def _fmt(x: float | None, f: str = ".4f") -> str:
+    return "-" if x is None else format(x, f)
+
+
+def markdown(table: list[dict[str, Any]], command: str) -> str:
+    lines = [f"Made by `{command}`.", "",
+             "| case | N | controller | converged | error after convergence, mean / max (m) "
+             "| valid V | min separation (m) | >= 90 % converge, <= 0.05 m, >= 0.5 m |",
+             "|---|---|---|---|---|---|---|---|"]
+    for t in table:
+        lines.append(f"| {t['case']} | {t['n']} | {t['controller']} | {t['converged']}/"
+                     f"{t['runs']} | {_fmt(t['error_after_mean_m'])} / "
+                     f"{_fmt(t['error_after_max_m'])} | {t['valid_v']}/{t['runs']} | "
+                     f"{_fmt(t['min_separation_m'], '.3f')} | {'yes' if t['meets'] else 'no'} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(table: list[dict[str, Any]], path: Path) -> None:
+    """Converged share per case and controller, one panel per N."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sizes = sorted({t["n"] for t in table})
+    cases = list(dict.fromkeys(t["case"] for t in table))
+    ctls = list(dict.fromkeys(t["controller"] for t in table))
+    fig, axes = plt.subplots(len(sizes), 1, figsize=(max(6, 1.1 * len(cases)), 2.6 * len(sizes)),
+                             squeeze=False)
+    width = 0.8 / max(1, len(ctls))
+    for ax, n in zip(axes[:, 0], sizes, strict=True):
+        for j, c in enumerate(ctls):
+            xs, ys = [], []
+            for i, case in enumerate(cases):
+                t = next((t for t in table if t["n"] == n and t["case"] == case
+                          and t["controller"] == c), None)
+                if t is not None:
+                    xs.append(i + (j - (len(ctls) - 1) / 2) * width)
+                    ys.append(t["converged"] / t["runs"])
+            ax.bar(xs, ys, width, label=c)
+        ax.set_xticks(range(len(cases)), cases, rotation=20, ha="right", fontsize=8)
+        ax.set_ylim(0, 1.05)
+        ax.set_ylabel(f"N = {n}\nconverged")
+    axes[0, 0].legend(fontsize=8, ncol=len(ctls))
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write(out: Path, rows: list[dict[str, Any]], command: str) -> list[dict[str, Any]]:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "runs.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    table = aggregate(rows)
+    with open(out / "table.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(table[0]))
+        w.writeheader()
+        w.writerows(table)
+    (out / "robustness.md").write_text(markdown(table, command))
+    (out / "experiment.json").write_text(json.dumps({"command": command}) + "\n")
+    plot(table, out / "robustness.png")
+    return table

@@ -1,0 +1,117 @@
+"""`--control robust` (docs/robust.md): its pieces on their own, and the whole in both
+engines. The paper's method is untouched by it (tests/test_golden.py)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.config import robot_config
+from agents.robot import DEFAULT_FIXED_GAINS, ROBUST_GAIN_BAND, Robot
+from agents.tuner import TrackState, TunerConfig, rollout_cost
+from launcher import robustness
+from launcher.engine import run_inprocess
+from model.faultplan import FaultPlan, Noise
+from model.spec import ROBUST_ERROR_FILTER, SpecError, spec_for
+
+ST = TrackState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.25, 0.0, (0.25, 0.0), 0.0)
+CALM = np.array([DEFAULT_FIXED_GAINS])
+JUMPY = np.array([(2.5, 0.39, 0.03, 4.8, 0.15, 2.6, 1.0, 0.2, 2.6)])  # large kd: BSO's pick
+
+
+def _noisy(gains: np.ndarray, sd: float, draws: int = 40) -> float:
+    rng = np.random.default_rng(0)
+    out = []
+    for _ in range(draws):
+        n = rng.standard_normal((22, 3))
+        n[:, :2] *= sd
+        n[:, 2] = 0.0
+        out.append(rollout_cost(gains, ST, 0.1, 0.5, 2.0, 20, 0.1, None, 0.5, n)[0])
+    return float(np.mean(out))
+
+
+def test_noisy_rollout_scores_noise_amplification() -> None:
+    """Without noise the two gain sets track a steady slot equally (cost ~0); with 2 cm of
+    measurement noise the set with large derivative gains scores more than twice worse."""
+    assert rollout_cost(CALM, ST, 0.1, 0.5, 2.0, 20, 0.1)[0] < 1e-12
+    assert rollout_cost(JUMPY, ST, 0.1, 0.5, 2.0, 20, 0.1)[0] < 1e-12
+    assert _noisy(JUMPY, 0.02) > 2.0 * _noisy(CALM, 0.02)
+    zero = np.zeros((22, 3))  # no noise drawn: exactly the paper's rollout
+    assert rollout_cost(JUMPY, ST, 0.1, 0.5, 2.0, 20, 0.1, None, 0.5, zero)[0] == \
+        rollout_cost(JUMPY, ST, 0.1, 0.5, 2.0, 20, 0.1, None, 0.5)[0]
+
+
+def test_robust_config_bounds_and_defaults() -> None:
+    spec = spec_for(5, 10, 1, mode="robust")
+    assert spec.control.error_filter == ROBUST_ERROR_FILTER  # the filter is on by default
+    cfg = robot_config(spec)
+    assert cfg.robust and cfg.tuner.noise_weight > 0
+    lo, hi = np.array(cfg.tuner.bounds.lower), np.array(cfg.tuner.bounds.upper)
+    g = np.array(DEFAULT_FIXED_GAINS)
+    assert np.all(lo <= g) and np.all(g <= hi) and np.all(lo < hi)
+    assert np.allclose(lo[g > 0], ROBUST_GAIN_BAND[0] * g[g > 0])
+    paper = robot_config(spec_for(5, 10, 1))
+    assert not paper.robust and paper.tuner == TunerConfig()  # the paper's tuner, untouched
+    assert spec_for(5, 10, 1, mode="robust", error_filter=1.0).control.error_filter == 1.0
+    with pytest.raises(SpecError, match="control.mode"):
+        spec_for(5, 10, 1, mode="careful")
+
+
+def test_robust_differs_from_paper_and_is_seeded() -> None:
+    plan = FaultPlan((Noise(0, 0.05, 0.02),))
+    a = run_inprocess(spec_for(5, 150, 3, faults=plan, mode="robust"), None)
+    b = run_inprocess(spec_for(5, 150, 3, faults=plan, mode="robust"), None)
+    p = run_inprocess(spec_for(5, 150, 3, faults=plan, error_filter=ROBUST_ERROR_FILTER), None)
+    assert a["final_poses"] == b["final_poses"] and a["control"] == "robust"
+    assert a["final_poses"] != p["final_poses"]
+
+
+def test_robust_range_noise_estimate() -> None:
+    """Second differences of a neighbour's range recover the range noise's spread."""
+    r = Robot(1, robot_config(spec_for(3, 10, 1, mode="robust")), 1, leader=False)
+    rng = np.random.default_rng(5)
+    from agents.formation import Seen
+
+    for k in range(2000):
+        r._track_ranges([Seen(2, 3.0 + 0.001 * k + 0.04 * rng.standard_normal(), 0.1, None)], k)
+    assert 0.03 < np.sqrt(r.range_var) < 0.05
+
+
+def test_spawn_robust_equals_simulate(tmp_path: Path) -> None:
+    scen = tmp_path / "noise.toml"
+    scen.write_text('[[fault]]\nkind = "noise"\nstep = 0\nrange_m = 0.05\nbearing_rad = 0.02\n')
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--out",
+                        str(tmp_path / "d"), "--quiet", "--no-record", "--n", "5", "--steps",
+                        "200", "--seed", "2", "--control", "robust", "--scenario", str(scen)],
+                       capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr
+    s = json.loads((tmp_path / "d" / "summary.json").read_text())
+    ref = run_inprocess(spec_for(5, 200, 2, mode="robust",
+                                 faults=FaultPlan((Noise(0, 0.05, 0.02),))), None)
+    assert s["control"] == "robust"
+    assert max(abs(x - y) for k in s["final_poses"]
+               for x, y in zip(s["final_poses"][k], ref["final_poses"][k], strict=True)) <= 1e-9
+
+
+def test_robustness_experiment_small(tmp_path: Path) -> None:
+    """The experiment end to end on a tiny grid: rows, table, markdown and figure."""
+    runs = robustness.plan(("clean", "noise-5cm"), ("paper", "robust"), (5,), 1, 120)
+    rows = [robustness.run_one(r) for r in runs]
+    table = robustness.write(tmp_path, rows, "test")
+    assert len(rows) == 4 and len(table) == 4
+    assert (tmp_path / "robustness.png").stat().st_size > 1000
+    assert "| noise-5cm | 5 | robust |" in (tmp_path / "robustness.md").read_text()
+    with pytest.raises(ValueError, match="unknown case"):
+        robustness.plan(("nope",), ("paper",), (5,), 1)
+
+
+def test_cli_control_flag(tmp_path: Path) -> None:
+    p = subprocess.run([sys.executable, "-m", "launcher.cli", "simulate", "--n", "3",
+                        "--steps", "5", "--control", "sturdy"], capture_output=True, text=True)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "--control" in p.stderr
