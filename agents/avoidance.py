@@ -100,3 +100,27 @@ def apply(v: float, w: float, neighbours: list[tuple[float, float]], dt_s: float
         return (min(v, cap), max(-w_max, min(w_max, w)))
     v = min(v, speed_cap(neighbours, dt_s, extra_m=extra_m))
     return (v, max(-w_max, min(w_max, w)))
+
+
+FREE_STEP_RAD = math.pi / 12.0  # free_bearing tries every 15 degrees
+FREE_RANGE_M = 1.5  # ... against the robots within this range
+
+
+def free_bearing(neighbours: Iterable[tuple[float, float]], goal_bearing: float | None = None,
+                 range_m: float = FREE_RANGE_M) -> float:
+    """The bearing (rad, own frame) farthest in angle from every robot within range_m, the
+    nearer robots counting more (angular distance times range / range_m); ties go to the one
+    nearest the goal's bearing. A way out for a robot wedged between bodies (robust mode)."""
+    near = [(r, b) for r, b in neighbours if r < range_m]
+    goal = 0.0 if goal_bearing is None else goal_bearing
+    best, best_key = goal, None
+    k = 0
+    while k * FREE_STEP_RAD < 2.0 * math.pi - 1e-9:
+        cand = -math.pi + k * FREE_STEP_RAD
+        clear = min((abs(math.remainder(cand - b, 2.0 * math.pi)) * (r / range_m)
+                     for r, b in near), default=math.pi)
+        key = (round(clear, 9), -abs(math.remainder(cand - goal, 2.0 * math.pi)))
+        if best_key is None or key > best_key:
+            best, best_key = cand, key
+        k += 1
+    return best

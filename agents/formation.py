@@ -119,9 +119,11 @@ def taken_by_other(cand: Seen, me: int, claims: dict[int, list[tuple[float, int]
 
 def select_target(
     me: int, side: int, own_heading: float, leader_heading: float,
-    neighbours: list[Seen], current: int | None,
+    neighbours: list[Seen], current: int | None, claims_heard: bool = True,
 ) -> Seen | None:
-    """Step 4 of the cascade: the target to follow, or None (`Robot._untracked` then)."""
+    """Step 4 of the cascade: the target to follow, or None (`Robot._untracked` then).
+    claims_heard False (the ablation of the paper's information, docs/method.md): no use
+    of the neighbours' "formed", "target" and "tdist": the nearest robot of my wing ahead."""
     if side not in (LEFT, RIGHT):
         return None
     # "ahead" is towards the leader along my wing's line (front-left for the right wing,
@@ -133,11 +135,12 @@ def select_target(
         s for s in neighbours
         if s.bc is not None
         and (s.role == "leader" or (s.bc.get("side") == side
-                                    and (s.bc.get("formed") or s.id == current)))
+                                    and (not claims_heard or s.bc.get("formed")
+                                         or s.id == current)))
         and along(s, own_heading, toward_leader) > (
             KEEP_AHEAD_M if s.id == current else AHEAD_MARGIN_M)
     ]
-    claims = claims_of(me, side, neighbours) if ahead else {}
+    claims = claims_of(me, side, neighbours) if ahead and claims_heard else {}
     cands = [s for s in ahead if not taken_by_other(s, me, claims, current)]
     if not cands:
         return None

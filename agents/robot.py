@@ -54,6 +54,11 @@ ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baselines (agents.pso)
 CONTROLS = ("paper", "robust")  # the paper's method as published; robust: docs/robust.md
+# groups of broadcast fields the paper does not have (it has role, heading, side and the
+# relayed leader heading): "prog" the leader's route progress (its change per tick is the
+# leader's speed), "offsets" lx, ly (me -> leader, relayed hop by hop), "claims" formed,
+# target, tdist (who follows whom, and whether it is in formation)
+ABLATIONS = ("prog", "offsets", "claims")
 ROBUST_NOISE_WEIGHT = 4.0  # weight of the tuner's noisy rollout (agents.tuner)
 # the robust tuner searches this band round each gain of DEFAULT_FIXED_GAINS (a derivative
 # gain of 0 there may grow to ROBUST_KD_MAX): unbounded, BSO-OS picked large kd and ki that
@@ -62,6 +67,11 @@ ROBUST_NOISE_WEIGHT = 4.0  # weight of the tuner's noisy rollout (agents.tuner)
 ROBUST_GAIN_BAND = (0.8, 1.2)
 ROBUST_KD_MAX = 0.05
 ROBUST_RANGE_SIGMAS = 3.0  # anti-collision keeps this many range-noise spreads more
+STALL_TICKS = 30  # robust: wanting > STALL_WANTED_MPS, moving < STALL_MOVING_MPS this long
+STALL_WANTED_MPS = 0.05  # (3 s) is a stall ...
+STALL_MOVING_MPS = 0.02
+ESCAPE_TICKS = 25  # ... escaped by creeping towards the freest bearing for 2.5 s
+ESCAPE_FACING_RAD = 0.3  # (turning on the spot until facing it this closely)
 STILL_FILTER = 0.05  # robust: the slot-error filter's weight while the swarm stands still
 SETTLE_TOL_M = 0.01  # robust, at a still slot: an offset beyond this (or SETTLE_SIGMAS
 SETTLE_SIGMAS = 3.0  # spreads of the measured error) for SETTLE_TICKS is driven out
@@ -94,6 +104,9 @@ class RobotConfig:
     # last estimate, my own move and the slot velocity estimated; 1 = no filter (the paper)
     error_filter: float = 1.0
     control: str = "paper"  # CONTROLS
+    # broadcast fields beyond the paper's that receivers do not use (ABLATIONS; the
+    # ablation of the paper's information, docs/method.md)
+    ignore: frozenset[str] = frozenset()
 
     def __post_init__(self) -> None:
         if self.behaviour not in BEHAVIOURS:
@@ -106,6 +119,8 @@ class RobotConfig:
             raise ValueError("leader speed must be in (0, v_max]")
         if not 0 < self.error_filter <= 1:
             raise ValueError(f"error filter must be in (0, 1], got {self.error_filter}")
+        if not self.ignore <= set(ABLATIONS):
+            raise ValueError(f"unknown ablation {sorted(self.ignore - set(ABLATIONS))}")
         if self.control not in CONTROLS:
             raise ValueError(f"unknown control {self.control!r}; choose {CONTROLS}")
 
@@ -116,7 +131,7 @@ class RobotConfig:
 
 def make_config(route: str = "straight", behaviour: str = "formation",
                 tuning: str = "bso", error_filter: float = 1.0,
-                control: str = "paper") -> RobotConfig:
+                control: str = "paper", ignore: tuple[str, ...] = ()) -> RobotConfig:
     """The robot configuration of a run, from the options every engine shares."""
     from agents.route import named_route
 
@@ -127,7 +142,8 @@ def make_config(route: str = "straight", behaviour: str = "formation",
                    for g in DEFAULT_FIXED_GAINS)
         tuner = TunerConfig(noise_weight=ROBUST_NOISE_WEIGHT, bounds=GainBounds(lo, hi))
     return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning,
-                       error_filter=error_filter, control=control, tuner=tuner)
+                       error_filter=error_filter, control=control, tuner=tuner,
+                       ignore=frozenset(ignore))
 
 
 class SlotVelocityEstimator:
@@ -189,6 +205,10 @@ class Robot:
         self.ranges: dict[int, tuple[int, float, float]] = {}  # robust: id -> (tick, r1, r2)
         self.range_var = 0.0  # robust: estimated variance of a sensed range (m^2)
         self.settling = False  # robust: driving out an offset at a still slot (_settle)
+        self.stall_ticks = 0  # robust: ticks held by anti-collision while wanting to move
+        self.escape_ticks = 0  # robust: ticks left of an escape (_unstick)
+        self.escape_heading = 0.0
+        self.goal_bearing: float | None = None  # where this tick's command heads (own frame)
         self.settle_ticks = 0
 
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
@@ -255,8 +275,11 @@ class Robot:
         if self.cfg.robust:
             self._track_ranges(seen, tick)
             extra = max(extra, ROBUST_RANGE_SIGMAS * math.sqrt(self.range_var))
+        wanted = v
         v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing,
                                extra)
+        if self.cfg.robust:
+            v, w = self._unstick(wanted, v, w, near, heading, extra)
         self.pid.applied(v, w)
         if self.leader:
             self.route.integrate(v, heading, self.cfg.dt_s)
@@ -264,6 +287,27 @@ class Robot:
         self.last_heading = heading
         self.seq += 1
         return self._outbox(inbox["tick"], v, w, heading)
+
+    def _unstick(self, wanted: float, v: float, w: float, near: list[tuple[float, float]],
+                 heading: float, extra: float) -> tuple[float, float]:
+        """Robust mode: a robot that wants to move but that anti-collision has held for
+        STALL_TICKS (wedged between bodies, dead or alive, turning back and forth) turns to
+        the freest bearing (avoidance.free_bearing) and creeps that way for ESCAPE_TICKS,
+        under the same speed cap, then tries its own way again."""
+        if self.escape_ticks > 0:
+            self.escape_ticks -= 1
+            err = wrap_scalar(self.escape_heading - heading)
+            w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
+            v = avoidance.CREEP_MPS if abs(err) < ESCAPE_FACING_RAD else 0.0
+            return (min(v, avoidance.speed_cap(near, self.cfg.dt_s, extra_m=extra)), w)
+        held = wanted > STALL_WANTED_MPS and v < STALL_MOVING_MPS
+        self.stall_ticks = self.stall_ticks + 1 if held else 0
+        if self.stall_ticks >= STALL_TICKS:
+            self.stall_ticks = 0
+            self.escape_ticks = ESCAPE_TICKS
+            self.escape_heading = heading + avoidance.free_bearing(near, self.goal_bearing)
+            self.events.append("stalled between bodies: escaping")
+        return (v, w)
 
     def _track_ranges(self, seen: list[Seen], tick: int) -> None:
         """Robust mode: the spread of sensed ranges, from second differences of each
@@ -349,16 +393,21 @@ class Robot:
             self._set_leader_info(float(src.bc["heading"]), 1, int(src.bc["lseq"]), src.id)
             self.wings = (int(src.bc["wll"]), int(src.bc["wlr"]))
             self.leader_offset = formation.offset(src, heading)
-            self.progress_m = self.dr_progress_m = float(src.bc["prog"])
+            if "prog" not in self.cfg.ignore:
+                self.progress_m = self.dr_progress_m = float(src.bc["prog"])
             if self.side == NO_SIDE:
                 self.side = formation.side_from_leader(src, heading, self.leader_heading)  # type: ignore[arg-type]
         else:
             self._set_leader_info(float(src.bc["lh"]), int(src.bc["hops"]) + 1,
                                   int(src.bc["lseq"]), int(src.bc["lid"]))
             self.wings = (int(src.bc["wll"]), int(src.bc["wlr"]))
-            ox, oy = formation.offset(src, heading)
-            self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
-            self.progress_m = self.dr_progress_m = float(src.bc["prog"])
+            if "offsets" not in self.cfg.ignore:
+                ox, oy = formation.offset(src, heading)
+                self.leader_offset = (ox + float(src.bc["lx"]), oy + float(src.bc["ly"]))
+            else:  # known only from sight of the leader, dead-reckoned since
+                self._dead_reckon_leader()
+            if "prog" not in self.cfg.ignore:
+                self.progress_m = self.dr_progress_m = float(src.bc["prog"])
         if self.side == NO_SIDE and self.leader_heading is not None:
             ns = formation.nearest_with_side(seen)
             if ns is not None and ns.bc is not None:
@@ -407,7 +456,8 @@ class Robot:
         if lh is None:
             self.target, self.target_dist = None, math.inf
             return self._untracked(None, heading, seen)
-        tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target)
+        tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target,
+                                      "claims" not in self.cfg.ignore)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
         if tgt is None:
@@ -430,7 +480,8 @@ class Robot:
                            phi_d_for_side(self.side))
         cmd = self._track(e, th_t, heading, new_target=new)
         # in formation only through a target that is: "formed" means connected to the leader
-        self.formed = self.formed and bool(tgt.bc["formed"])  # type: ignore[index]
+        if "claims" not in self.cfg.ignore:
+            self.formed = self.formed and bool(tgt.bc["formed"])  # type: ignore[index]
         return cmd
 
     def _track(self, e: tuple[float, float, float] | None, slot_heading: float | None,
@@ -623,6 +674,9 @@ class Robot:
     def _outbox(self, tick: int, v: float, w: float, heading: float) -> dict[str, Any]:
         tracking = self.last_error is not None
         gains = self.gains
+        # with the offsets ablated, unknown until I see the leader: sent as 0 (the wire
+        # pairs them with lh), and nobody reads them
+        off = self.leader_offset if self.leader_offset is not None else (0.0, 0.0)
         tel: dict[str, Any] = {
             "e": None if self.last_error is None else list(self.last_error),
             "gains": [float(g) for g in gains] if (tracking and gains is not None) else None,
@@ -642,8 +696,8 @@ class Robot:
             "tdist": self.target_dist if math.isfinite(self.target_dist) else -1.0,
             "prog": self.progress_m,
             "formed": self.leader or self.formed,
-            "lx": None if self.leader_heading is None else self.leader_offset[0],  # type: ignore[index]
-            "ly": None if self.leader_heading is None else self.leader_offset[1],  # type: ignore[index]
+            "lx": None if self.leader_heading is None else off[0],
+            "ly": None if self.leader_heading is None else off[1],
             "lid": -1 if self.leader_heading is None else self.lid,
             **self.view.broadcast_fields(),
             "chain": self.chain,

@@ -23,6 +23,7 @@ from launcher.progress import Progress
 from model.faultplan import FaultError, FaultPlan, plan_from_options
 from model.routes import ROUTE_NAMES
 from model.spec import (
+    ABLATIONS,
     BEHAVIOURS,
     CONTROLS,
     INBOXES_DEFAULT,
@@ -105,7 +106,20 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    "tuning in a band round a validated gain set, the slot-error filter on "
                    f"(--error-filter default {ROBUST_ERROR_FILTER}), a range-noise margin in "
                    "anti-collision (docs/robust.md)")
+    p.add_argument("--ablate", type=_ablations, default=None, metavar="G,..|paper",
+                   help="receivers leave these broadcast groups beyond the paper's unused: "
+                   "prog (the leader's route progress), offsets (relayed offsets to the "
+                   "leader), claims (formed, target, tdist); paper: all three (docs/method.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _ablations(text: str) -> tuple[str, ...]:
+    names = ABLATIONS if text == "paper" else tuple(x for x in text.split(",") if x)
+    bad = [x for x in names if x not in ABLATIONS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"--ablate takes {','.join(ABLATIONS)} or paper, got "
+                                         f"{text!r}")
+    return tuple(dict.fromkeys(names))
 
 
 def _margin(text: str) -> float:
@@ -136,6 +150,7 @@ SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route"
                 ("behaviour", "--behaviour"), ("tuning", "--tuning"),
                 ("fixed_gains", "--fixed-gains"), ("error_filter", "--error-filter"),
                 ("switch_margin", "--switch-margin"), ("control", "--control"),
+                ("ablate", "--ablate"),
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
@@ -169,7 +184,7 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
         control = ControlSpec(args.behaviour or "formation", args.tuning or "bso",
                               args.fixed_gains, default_filter(mode) if args.error_filter is None
                               else args.error_filter, 0.1 if args.switch_margin is None
-                              else args.switch_margin, mode)
+                              else args.switch_margin, mode, args.ablate or ())
         inboxes = getattr(args, "record_inboxes", None)  # None: not given; "all": every robot
         record = RecordSpec(not getattr(args, "no_record", False),
                             None if inboxes == "all" else inboxes or INBOXES_DEFAULT)

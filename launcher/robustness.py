@@ -30,13 +30,18 @@ from model.faultplan import Crash, Drop, Fault, FaultPlan, Noise, Partition
 from model.spec import spec_for
 
 BEARING_PER_RANGE = 0.4  # rad of bearing sigma per m of range sigma (5 cm -> 0.02 rad)
-CONTROLLERS = {  # label -> (control mode, tuning)
-    "paper": ("paper", "bso"),
-    "paper+filter": ("paper", "bso"),  # the paper's with the slot-error filter (0.3)
-    "paper fixed": ("paper", "fixed"),
-    "robust": ("robust", "bso"),
-    "robust fixed": ("robust", "fixed"),
-    "robust pso": ("robust", "pso"),
+CONTROLLERS: dict[str, dict[str, Any]] = {  # label -> ControlSpec fields (spec_for)
+    "paper": {},
+    "paper+filter": {"error_filter": 0.3},  # the paper's with the slot-error filter
+    "paper fixed": {"tuning": "fixed"},
+    "robust": {"mode": "robust"},
+    "robust fixed": {"mode": "robust", "tuning": "fixed"},
+    "robust pso": {"mode": "robust", "tuning": "pso"},
+    # the ablation of the paper's information (docs/method.md): receivers leave unused
+    "paper -prog": {"ignore": ("prog",)},
+    "paper -offsets": {"ignore": ("offsets",)},
+    "paper -claims": {"ignore": ("claims",)},
+    "paper info only": {"ignore": ("prog", "offsets", "claims")},
 }
 DEFAULT_CONTROLLERS = ("paper", "paper+filter", "robust", "robust fixed")
 LEADER_GAP_STEPS = 50  # repeated leader losses: 5 s apart
@@ -64,6 +69,7 @@ class Case:
 
 CASES = {
     "clean": Case("clean", "straight", lambda n, s: ()),
+    "U-turn": Case("U-turn", "uturn", lambda n, s: ()),
     "noise-2cm": Case("noise-2cm", "straight", lambda n, s: _noise(0.02)),
     "noise-5cm": Case("noise-5cm", "straight", lambda n, s: _noise(0.05)),
     "noise-10cm": Case("noise-10cm", "straight", lambda n, s: _noise(0.10)),
@@ -109,10 +115,8 @@ def plan(cases: tuple[str, ...], controllers: tuple[str, ...], sizes: tuple[int,
 
 def run_one(r: Run) -> dict[str, Any]:
     case = CASES[r.case]
-    mode, tuning = CONTROLLERS[r.controller]
-    extra: dict[str, Any] = {"error_filter": 0.3} if r.controller == "paper+filter" else {}
     spec = spec_for(r.n, r.steps, r.seed, case.route,
-                    faults=FaultPlan(case.plan(r.n, r.steps)), mode=mode, tuning=tuning, **extra)
+                    faults=FaultPlan(case.plan(r.n, r.steps)), **CONTROLLERS[r.controller])
     with tempfile.TemporaryDirectory(prefix="robustness-") as tmp:
         s = run_inprocess(spec, Path(tmp))
         with open(Path(tmp) / "swarm.csv") as f:

@@ -29,6 +29,7 @@ SPEC_SCHEMA = 1  # bump when a field changes meaning
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baseline online tuners
 CONTROLS = ("paper", "robust")
+ABLATIONS = ("prog", "offsets", "claims")  # agents.robot.ABLATIONS (docs/method.md)
 ROBUST_ERROR_FILTER = 0.3  # --control robust: the slot-error filter unless one is given
 
 
@@ -56,6 +57,7 @@ class ControlSpec:
     switch_margin: float = 0.1  # online tuners: adopt the optimizer's best when this much
     # better than the gains in use (0: every update, the paper's Algorithm 3)
     mode: str = "paper"  # --control: paper, the published method; robust (docs/robust.md)
+    ignore: tuple[str, ...] = ()  # --ablate: broadcast fields beyond the paper's left unused
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,8 @@ class RunSpec:
         _choice("control.behaviour", c.behaviour, BEHAVIOURS)
         _choice("control.tuning", c.tuning, TUNINGS)
         _choice("control.mode", c.mode, CONTROLS)
+        for a in c.ignore:
+            _choice("control.ignore", a, ABLATIONS)
         if c.fixed_gains is not None and (len(c.fixed_gains) != GAINS or not all(
                 _finite(g) and g >= 0 for g in c.fixed_gains)):
             raise SpecError(f"control.fixed_gains must be {GAINS} finite numbers >= 0, got "
@@ -134,7 +138,7 @@ class RunSpec:
         return {"n_robots": self.n, "steps": self.steps, "seed": self.seed, "dt_s": DT_S,
                 "route": self.route, "behaviour": c.behaviour, "tuning": c.tuning,
                 "error_filter": c.error_filter, "switch_margin": c.switch_margin,
-                "control": c.mode}
+                "control": c.mode, **({"ablate": list(c.ignore)} if c.ignore else {})}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -259,6 +263,10 @@ def _section(name: str, cls: type, d: Any) -> Any:
                 raise SpecError(f"{where} must be true or false, got {v!r}")
         elif isinstance(default, str):
             v = _as_str(where, v)
+        elif key == "ignore":
+            if not isinstance(v, list) or any(not isinstance(x, str) for x in v):
+                raise SpecError(f"{where} must be a list of names, got {v!r}")
+            v = tuple(v)
         elif key in ("fixed_gains", "inboxes"):
             if v is not None:
                 if not isinstance(v, list) or any(type(x) not in (int, float) for x in v):
@@ -283,6 +291,8 @@ def spec_for(n: int, steps: int, seed: int, route: str = "straight", *,
     defaults to the mode's, default_filter); recording is off unless asked."""
     if "fixed_gains" in control and control["fixed_gains"] is not None:
         control["fixed_gains"] = tuple(control["fixed_gains"])
+    if "ignore" in control:
+        control["ignore"] = tuple(control["ignore"])
     if "error_filter" not in control:
         control["error_filter"] = default_filter(control.get("mode", "paper"))
     return RunSpec(n=n, steps=steps, seed=seed, route=route, control=ControlSpec(**control),

@@ -115,3 +115,34 @@ def test_cli_control_flag(tmp_path: Path) -> None:
                         "--steps", "5", "--control", "sturdy"], capture_output=True, text=True)
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
     assert "--control" in p.stderr
+
+
+def test_free_bearing_points_out_of_a_wedge() -> None:
+    from agents.avoidance import free_bearing
+
+    # two bodies ahead-left and ahead-right: the way out is back the way I came
+    assert abs(abs(free_bearing([(0.55, 0.5), (0.55, -0.5)], 0.0)) - np.pi) < 1e-9
+    # bodies ahead and left: out to the right-back quadrant
+    b = free_bearing([(0.55, 0.0), (0.55, np.pi / 2)], 0.0)
+    assert b < -np.pi / 4 or b > 3 * np.pi / 4  # away from both
+    assert free_bearing([], 0.3) == pytest.approx(np.pi / 12)  # nothing near: the goal's way
+
+
+def test_unstick_escapes_after_a_stall_then_hands_back() -> None:
+    from agents.robot import ESCAPE_TICKS, STALL_TICKS
+
+    r = Robot(1, robot_config(spec_for(3, 10, 1, mode="robust")), 1, leader=False)
+    wedge = [(0.56, 0.5), (0.56, -0.5)]
+    heading = 0.0
+    for _ in range(STALL_TICKS - 1):  # held, but not yet for long enough
+        assert r._unstick(0.3, 0.0, 0.5, wedge, heading, 0.0) == (0.0, 0.5)
+    r._unstick(0.3, 0.0, 0.5, wedge, heading, 0.0)
+    assert r.escape_ticks == ESCAPE_TICKS and "stalled" in r.events[-1]
+    v, w = r._unstick(0.3, 0.0, 0.5, wedge, heading, 0.0)
+    assert v == 0.0 and abs(w) == r.cfg.w_max_rps  # turns round first
+    v, w = r._unstick(0.3, 0.0, 0.0, wedge, heading + np.pi, 0.0)  # now facing out
+    assert v > 0.0 and abs(w) < 1e-6
+    for _ in range(ESCAPE_TICKS):
+        r._unstick(0.3, 0.0, 0.0, wedge, heading + np.pi, 0.0)
+    assert r.escape_ticks == 0
+    assert r._unstick(0.3, 0.25, 0.1, [], 0.0, 0.0) == (0.25, 0.1)  # free again: its own way
