@@ -1,14 +1,19 @@
 """A robot's configuration from the run spec: the one place where the spec's `control`
-section becomes a RobotConfig, for the in-process engine and the robot process alike."""
+section becomes a RobotConfig and a robot (the run's controller behind the API adapter),
+for the in-process engine and the robot process alike."""
 
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 from agents.robot import BEHAVIOURS, TUNINGS, RobotConfig, make_config
 from model.spec import BEHAVIOURS as SPEC_BEHAVIOURS
 from model.spec import TUNINGS as SPEC_TUNINGS
 from model.spec import RunSpec
+
+if TYPE_CHECKING:
+    from agents.api import RobotFactory
 
 assert BEHAVIOURS == SPEC_BEHAVIOURS and TUNINGS == SPEC_TUNINGS, "spec and robot disagree"
 
@@ -21,3 +26,25 @@ def robot_config(spec: RunSpec) -> RobotConfig:
     if c.switch_margin != cfg.tuner.switch_margin:
         cfg = replace(cfg, tuner=replace(cfg.tuner, switch_margin=c.switch_margin))
     return cfg
+
+
+def robot_factory(spec: RunSpec) -> RobotFactory:
+    """`make(robot_id, restarted) -> ControllerRobot` for the run's controller: the paper's
+    (PaperController, with the spec's robot configuration) unless spec.control.controller
+    names a user's (loaded here, in this process: each robot process imports it itself)."""
+    from agents.api import ControllerRobot, Setup, load_controller
+    from agents.robot import PaperController, robot_rng
+
+    c = spec.control
+    if c.controller is None:
+        cls: type = PaperController
+        params: dict[str, Any] = {"config": robot_config(spec)}
+    else:
+        cls, params = load_controller(c.controller), dict(c.controller_params or {})
+    paper = cls is PaperController
+
+    def make(robot_id: int, restarted: bool = False) -> ControllerRobot:
+        setup = Setup(robot_id, spec.n, robot_rng(spec.seed, robot_id), params, restarted)
+        return ControllerRobot(cls, setup, paper=paper)
+
+    return make

@@ -19,13 +19,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from agents.config import robot_config
-from agents.robot import Robot
+from agents.api import ControllerError, ControllerLoadError
+from agents.config import robot_factory
 from model.spec import RunSpec
 from wire import keys
 from wire.messages import WireError, decode_inbox, encode, outbox_message
 from wire.proc import die_with_parent, stop_event
-from wire.status import decode_status
+from wire.status import EXIT_CONTROLLER_ERROR, EXIT_IDLE, decode_status, encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 
 
@@ -69,7 +69,13 @@ def run(cfg: NodeConfig) -> int:
 
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
-    robot = Robot(cfg.robot_id, robot_config(cfg.spec), cfg.spec.seed, leader=cfg.leader)
+    try:  # the run's controller, imported here (a zygote's fork too: after the fork)
+        make = robot_factory(cfg.spec)
+    except ControllerLoadError as exc:
+        print(f"robot {cfg.robot_id}: {exc}", file=sys.stderr)
+        return EXIT_CONTROLLER_ERROR
+    robot = make(cfg.robot_id, cfg.fresh)
+    user = cfg.spec.control.user
     noop = cfg.spec.processes.noop
     inbox_q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
     heard = [time.monotonic()]  # when the world's status was last heard
@@ -104,13 +110,13 @@ def run(cfg: NodeConfig) -> int:
                 if time.monotonic() - max(last_rx, heard[0]) > cfg.idle_timeout_s:
                     print(f"robot {cfg.robot_id}: no inbox for {cfg.idle_timeout_s} s, "
                           "leaving", file=sys.stderr)
-                    return 3
+                    return EXIT_IDLE
                 continue
             if data is None:
                 break
             last_rx = time.monotonic()
             try:
-                inbox = decode_inbox(data, expect_to=cfg.robot_id)
+                inbox = decode_inbox(data, expect_to=cfg.robot_id, user=user)
             except WireError as exc:
                 invalid += 1
                 if invalid <= 5:
@@ -125,7 +131,12 @@ def run(cfg: NodeConfig) -> int:
                 canned["tick"], canned["seq"] = inbox["tick"], canned["seq"] + 1
                 pub.put(encode(canned))
                 continue
-            pub.put(encode(outbox_message(robot.step(inbox))))
+            try:
+                out = robot.step(inbox)
+            except ControllerError as exc:
+                _report(session, cfg, exc)
+                return EXIT_CONTROLLER_ERROR
+            pub.put(encode(outbox_message(out)))
     finally:
         for obj in (token, status, sub, pub):
             try:
@@ -137,6 +148,19 @@ def run(cfg: NodeConfig) -> int:
         print(f"robot {cfg.robot_id}: {invalid} invalid and {stale} stale inboxes dropped",
               file=sys.stderr)
     return 0
+
+
+def _report(session: object, cfg: NodeConfig, exc: ControllerError) -> None:
+    """The controller failed: say so once, on stderr and on robot/i/status (the world puts
+    it in the summary), before the process exits with EXIT_CONTROLLER_ERROR."""
+    print(f"robot {cfg.robot_id}: controller error at tick {exc.tick}: {exc.reason}",
+          file=sys.stderr)
+    data = encode_status("controller_error", id=cfg.robot_id, tick=exc.tick,
+                         reason=exc.reason)
+    import zenoh
+
+    session.put(keys.robot_status(cfg.run, cfg.robot_id), data,  # type: ignore[attr-defined]
+                congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def main(argv: list[str] | None = None) -> int:

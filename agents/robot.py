@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from agents import avoidance, election, formation
+from agents.api import Action, Observation, Setup
 from agents.election import LeaderView, Outcome, candidate_rank
 from agents.formation import Seen
 from agents.modes import CIRCLING, ON_SLOT, Mode, ModeEvent, initial_mode, next_mode
@@ -51,6 +52,7 @@ NOISE_EMA = 0.02  # weight of a new squared innovation in the sensor-noise estim
 AVOID_SIGMAS = 2.0  # and anti-collision's speed cap keeps this many noise spreads more
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
+LEADER_ID = 0  # robot 0 starts as the leader (world.lockstep.LEADER_ID)
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baselines (agents.pso)
 
@@ -131,11 +133,14 @@ class SlotVelocityEstimator:
 class Robot:
     """One robot's whole decision state. `step` maps an inbox dict to an outbox dict."""
 
-    def __init__(self, robot_id: int, cfg: RobotConfig, seed: int, leader: bool) -> None:
+    def __init__(self, robot_id: int, cfg: RobotConfig, seed: int, leader: bool,
+                 rng: np.random.Generator | None = None) -> None:
+        """`rng`: the robot's stream (default robot_rng(seed, robot_id), as the API's
+        Setup.rng is)."""
         self.id = robot_id
         self.cfg = cfg
         self.mode = initial_mode(leader)  # what produces my command (agents.modes)
-        self.rng = robot_rng(seed, robot_id)
+        self.rng = robot_rng(seed, robot_id) if rng is None else rng
         self.seq = 0
         self.side = NO_SIDE
         self.leader_heading: float | None = None
@@ -538,3 +543,26 @@ class Robot:
         }
         return {"id": self.id, "seq": self.seq, "tick": tick, "cmd": [v, w], "bc": bc,
                 "tel": tel}
+
+
+class PaperController:
+    """The paper's robot (Robot above) as a Controller of the API (agents/api.py): what the
+    default run uses. Its params are {"config": RobotConfig} (the run spec's control
+    section, agents.config.robot_config); robot 0 leads unless restarted. Its broadcast and
+    telemetry are the paper's wire forms (wire.schema.BROADCAST, TELEMETRY)."""
+
+    formation: ClassVar[bool] = True
+
+    def reset(self, setup: Setup) -> None:
+        cfg = setup.params.get("config", RobotConfig())
+        self.robot = Robot(setup.robot_id, cfg, 0, leader=(setup.robot_id == LEADER_ID
+                                                          and not setup.restarted),
+                           rng=setup.rng)
+
+    def step(self, obs: Observation) -> Action:
+        out = self.robot.step({
+            "tick": obs.tick, "heading": obs.heading_rad,
+            "det": [[d.id, d.range_m, d.bearing_rad] for d in obs.detections],
+            "bc": list(obs.heard.items())})
+        v, w = out["cmd"]
+        return Action(v, w, out["bc"], out["tel"])

@@ -10,16 +10,17 @@ the identity on valid messages, which tests/test_wire.py shows).
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from agents.config import robot_config
-from agents.robot import Robot
+from agents.api import ControllerError
+from agents.config import robot_factory
 from model.spec import RunSpec
 from wire.messages import decode_inbox, decode_outbox, encode, outbox_message, outbox_rows
-from world.lockstep import LEADER_ID, Outbox, TickLoop
+from world.lockstep import Outbox, TickLoop
 from world.recording import end_line, tick_frame
 
 RATE_WINDOW = 20  # ticks over which the recorded ticks/s is measured
@@ -28,23 +29,28 @@ StepHook = Callable[[int, float], None]
 
 
 class RobotObjects:
-    """The in-process Exchange: one Robot object per robot, stepped in the loop's order.
-    A crashed or paused robot is not stepped (no inbox, no outbox: its body stands still
-    and says nothing); a restarted one is a fresh follower; a bad actor needs a bus, so
-    here it is only logged."""
+    """The in-process Exchange: one robot (the run's controller behind the API adapter,
+    agents/api.py) per id, stepped in the loop's order. A crashed or paused robot is not
+    stepped (no inbox, no outbox: its body stands still and says nothing); a restarted one
+    is a fresh controller; a bad actor needs a bus, so here it is only logged. A robot whose
+    controller fails (agents.api.ControllerError) is as one whose process exited: from then
+    on it is not live, its body stays, and `errors` says which and why."""
 
     def __init__(self, spec: RunSpec, ids: list[int], rec: Any) -> None:
-        self.cfg, self.seed, self.rec = robot_config(spec), spec.seed, rec
-        self.robots = {i: Robot(i, self.cfg, spec.seed, leader=(i == LEADER_ID)) for i in ids}
+        self.make, self.rec, self.user = robot_factory(spec), rec, spec.control.user
+        self.robots = {i: self.make(i, False) for i in ids}
         self.all = set(ids)
+        self.failed: set[int] = set()
+        self.errors: list[dict[str, Any]] = []  # summary.json controller_errors
 
     def live(self) -> set[int]:
-        return self.all
+        return self.all - self.failed if self.failed else self.all
 
     def on_fault(self, tick: int, ev: dict[str, Any]) -> None:
         if ev["kind"] == "restart":
             for i in ev["ids"]:
-                self.robots[i] = Robot(i, self.cfg, self.seed, leader=False)
+                self.robots[i] = self.make(i, True)
+                self.failed.discard(i)
         elif ev["kind"] == "badactor":
             ev["detail"]["applied"] = False  # no bus in one process: nothing to send
         if self.rec is not None:
@@ -52,10 +58,30 @@ class RobotObjects:
 
     def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Outbox]:
         outs = {}
+        user = self.user
         for i, data in inboxes.items():
-            out = self.robots[i].step(decode_inbox(data, expect_to=i, check_content=False))
-            outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i)
+            try:
+                out = self.robots[i].step(decode_inbox(data, expect_to=i, check_content=False,
+                                                       user=user))
+            except ControllerError as exc:
+                self._failed(i, exc)
+                continue
+            outs[i] = decode_outbox(encode(outbox_message(out)), expect_id=i, user=user)
         return outs
+
+    def _failed(self, i: int, exc: ControllerError) -> None:
+        self.failed.add(i)
+        self.errors.append({"id": i, "tick": exc.tick, "reason": exc.reason})
+        print(f"simulate: robot {i}: controller error at tick {exc.tick}: {exc.reason}",
+              file=sys.stderr)
+        if self.rec is not None:
+            self.rec.event(f"robot {i}: controller error: {exc.reason}", step=exc.tick,
+                           level="WARN")
+
+    def extra(self) -> dict[str, Any]:
+        """What the summary adds for a user controller's run."""
+        return {"controller_errors": sorted(self.errors, key=lambda e: (e["tick"], e["id"]))} \
+            if self.user else {}
 
 
 class RecorderSink:
@@ -92,11 +118,11 @@ def run_inprocess(spec: RunSpec, out_dir: Path | None, on_step: StepHook | None 
             if on_step is not None:
                 on_step(k + 1, err)
     except KeyboardInterrupt:
-        summary = loop.summary(_timing(loop.done, t0))
+        summary = loop.summary(_timing(loop.done, t0), robots.extra())
         if rec is not None:
             rec.close(f"interrupted at step {loop.done} (Ctrl-C)", summary)
         raise
-    summary = loop.summary(_timing(loop.done, t0))
+    summary = loop.summary(_timing(loop.done, t0), robots.extra())
     if rec is not None:
         rec.close(end_line(summary), summary)
     return summary

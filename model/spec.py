@@ -47,6 +47,14 @@ class ControlSpec:
     error_filter: float = 1.0  # weight of a new slot-error measurement; 1 = no filter (paper)
     switch_margin: float = 0.1  # online tuners: adopt the optimizer's best when this much
     # better than the gains in use (0: every update, the paper's Algorithm 3)
+    controller: str | None = None  # a user's controller, "module:Class" or "file.py:Class"
+    # (agents/api.py, docs/controllers.md); None: the paper's robot
+    controller_params: dict[str, Any] | None = None  # its Setup.params (a JSON object)
+
+    @property
+    def user(self) -> bool:
+        """A user's controller: broadcasts travel in the user envelope (wire.schema)."""
+        return self.controller is not None
 
 
 @dataclass(frozen=True)
@@ -102,6 +110,7 @@ class RunSpec:
             raise SpecError(f"control.error_filter must be in (0, 1], got {c.error_filter}")
         if not (_finite(c.switch_margin) and 0 <= c.switch_margin < 1):
             raise SpecError(f"control.switch_margin must be in [0, 1), got {c.switch_margin}")
+        _check_controller(c)
         r = self.clock.rate_hz
         if r is not None and not (_finite(r) and 0 < r <= 1e6):
             raise SpecError(f"clock.rate_hz must be > 0 (or null: lockstep), got {r}")
@@ -123,7 +132,8 @@ class RunSpec:
         c = self.control
         return {"n_robots": self.n, "steps": self.steps, "seed": self.seed, "dt_s": DT_S,
                 "route": self.route, "behaviour": c.behaviour, "tuning": c.tuning,
-                "error_filter": c.error_filter, "switch_margin": c.switch_margin}
+                "error_filter": c.error_filter, "switch_margin": c.switch_margin,
+                **({"controller": c.controller} if c.controller is not None else {})}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -198,6 +208,27 @@ def _finite(v: Any) -> bool:
     return type(v) in (int, float) and math.isfinite(v)
 
 
+def _check_controller(c: ControlSpec) -> None:
+    """The controller's name and params as data (whether it loads is the launcher's check,
+    agents.api.load_controller: the model imports nothing of ours)."""
+    if c.controller is not None:
+        mod, sep, cls = c.controller.rpartition(":") if isinstance(c.controller, str) \
+            else ("", "", "")
+        if not (sep and mod and cls.isidentifier()):
+            raise SpecError("control.controller must be \"module:Class\" or \"file.py:Class\", "
+                            f"got {c.controller!r}")
+    p = c.controller_params
+    if p is not None:
+        if c.controller is None:
+            raise SpecError("control.controller_params needs control.controller")
+        if not isinstance(p, dict):
+            raise SpecError(f"control.controller_params must be a JSON object, got {p!r}")
+        try:
+            json.dumps(p, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"control.controller_params is not JSON: {exc}") from None
+
+
 def _int_in(name: str, v: Any, lo: int, hi: int | None) -> None:
     if type(v) is not int or v < lo or (hi is not None and v > hi):
         rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
@@ -243,7 +274,13 @@ def _section(name: str, cls: type, d: Any) -> Any:
         default = fields[key].default
         if default is dataclasses.MISSING:
             default = None
-        if isinstance(default, bool) or key in ("enabled", "zygote", "noop"):
+        if key == "controller":
+            if v is not None:
+                v = _as_str(where, v)
+        elif key == "controller_params":
+            if v is not None and not isinstance(v, dict):
+                raise SpecError(f"{where} must be a JSON object or null, got {v!r}")
+        elif isinstance(default, bool) or key in ("enabled", "zygote", "noop"):
             if type(v) is not bool:
                 raise SpecError(f"{where} must be true or false, got {v!r}")
         elif isinstance(default, str):

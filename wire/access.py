@@ -11,9 +11,9 @@ session (the launcher in `launcher spawn`) is local and not filtered.
 
 | identity | may put | may subscribe | liveliness token | liveliness subscribe |
 |---|---|---|---|---|
-| robot-i | robot/i/out | robot/i/in, world/status | alive/robot/i | - |
-| world | robot/*/in, world/tick, world/status | robot/*/out | alive/world | alive/robot/*, |
-|  |  |  |  | alive/recorder |
+| robot-i | robot/i/out, robot/i/status | robot/i/in, world/status | alive/robot/i | - |
+| world | robot/*/in, world/tick, world/status | robot/*/out, | alive/world | alive/robot/*, |
+|  |  | robot/*/status |  | alive/recorder |
 | recorder | - | world/tick, world/status | alive/recorder | alive/** |
 | badactor | - | world/status | - | - |
 | router-<host> | everything under bso/R/**, both ways (router to router) | | | |
@@ -57,12 +57,14 @@ def rights(run: str, who: str) -> Rights:
     """The rights of identity `who` in run `run` (the table of the module docstring)."""
     if who.startswith("robot-"):
         i = int(who.removeprefix("robot-"))
-        return Rights(put=(keys.robot_out(run, i),), put_match=(keys.all_robot_out(run),),
+        return Rights(put=(keys.robot_out(run, i), keys.robot_status(run, i)),
+                      put_match=(keys.all_robot_out(run), keys.all_robot_status(run)),
                       sub=(keys.robot_in(run, i), keys.world_status(run)),
                       token=(keys.alive_robot(run, i),))
     if who == WORLD:
         return Rights(put=(keys.all_robot_in(run), keys.world_tick(run), keys.world_status(run)),
-                      sub=(keys.all_robot_out(run),), token=(keys.alive_world(run),),
+                      sub=(keys.all_robot_out(run), keys.all_robot_status(run)),
+                      token=(keys.alive_world(run),),
                       alive_sub=(keys.all_alive_robots(run), keys.alive_recorder(run)))
     if who == RECORDER:
         return Rights(sub=(keys.world_tick(run), keys.world_status(run)),

@@ -2,6 +2,7 @@
 
     bso/R/robot/<id>/in      world -> robot <id>: its inbox (the only key a robot subscribes)
     bso/R/robot/<id>/out     robot <id> -> world: its outbox
+    bso/R/robot/<id>/status  robot <id> -> world: its controller failed (once, then it exits)
     bso/R/world/tick         world -> observers: ground truth of the tick (poses, who got what)
     bso/R/world/status       world -> launcher: progress and the final summary
     bso/R/alive/robot/<id>   liveliness token of robot process <id>
@@ -33,6 +34,14 @@ def robot_out(run: str, rid: int) -> str:
 
 def all_robot_out(run: str) -> str:
     return f"{PREFIX}/{run}/robot/*/out"
+
+
+def robot_status(run: str, rid: int) -> str:
+    return f"{PREFIX}/{run}/robot/{rid}/status"
+
+
+def all_robot_status(run: str) -> str:
+    return f"{PREFIX}/{run}/robot/*/status"
 
 
 def all_robot_in(run: str) -> str:

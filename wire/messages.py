@@ -42,6 +42,10 @@ from wire.schema import (
     SEQ_MAX,
     TELEMETRY,
     TRUTH,
+    USER_BC_MAX_BYTES,
+    USER_BROADCAST,
+    USER_NAME_MAX,
+    USER_TEL_MAX,
 )
 from wire.types import Broadcast, Inbox, Outbox, Telemetry, Truth
 
@@ -192,6 +196,62 @@ check_broadcast: Callable[[Any], Broadcast] = _broadcast_checker()
 """Validate a broadcast map in place (ints standing for floats become floats)."""
 
 
+_USER_BC_KEYS = frozenset(f.name for f in USER_BROADCAST)
+_USER_TEL_KEYS = TEL_FIELDS | {"u"}
+
+
+def check_user_broadcast(bc: Any) -> dict[str, Any]:
+    """Validate a user controller's broadcast envelope (schema.USER_BROADCAST) in place:
+    the declared role, side and target, the fixed epoch/lid/cand, and `u`, a map with str
+    keys of at most USER_BC_MAX_BYTES bytes encoded."""
+    if type(bc) is not dict or bc.keys() != _USER_BC_KEYS:
+        raise WireError("user broadcast has the wrong fields")
+    if bc["role"] not in ROLES:
+        raise WireError("broadcast role unknown")
+    _int(bc["side"], "side", -1, 1)
+    _int(bc["target"], "target", -1, MAX_ID)
+    _int(bc["epoch"], "epoch", 0, 0)
+    _int(bc["lid"], "lid", -1, MAX_ID)
+    _int(bc["cand"], "cand", -1, -1)
+    check_user_map(bc["u"])
+    return bc  # type: ignore[no-any-return]
+
+
+def check_user_map(u: Any) -> bytes:
+    """A user broadcast map (str keys, msgpack types); returns its encoding, at most
+    USER_BC_MAX_BYTES bytes. Raises WireError naming what is wrong."""
+    if type(u) is not dict or not all(type(k) is str for k in u):
+        raise WireError("a user broadcast must be a map with str keys")
+    try:
+        data = encode(u)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise WireError(f"user broadcast is not msgpack-serialisable: {exc}") from None
+    if len(data) > USER_BC_MAX_BYTES:
+        raise WireError(f"user broadcast of {len(data)} bytes exceeds {USER_BC_MAX_BYTES}")
+    return data
+
+
+def check_user_telemetry(u: Any) -> dict[str, float]:
+    """A user controller's telemetry: at most USER_TEL_MAX finite numbers by str names of at
+    most USER_NAME_MAX characters (ints become floats)."""
+    if type(u) is not dict or len(u) > USER_TEL_MAX:
+        raise WireError(f"user telemetry must be a map of at most {USER_TEL_MAX} numbers")
+    out = {}
+    for k, v in u.items():
+        if type(k) is not str or not 0 < len(k) <= USER_NAME_MAX:
+            raise WireError(f"user telemetry names are str of 1..{USER_NAME_MAX} characters")
+        out[k] = _float(v, f"telemetry {k}")
+    return out
+
+
+def _check_user_tel(tel: Any) -> dict[str, Any]:
+    if not isinstance(tel, dict) or tel.keys() != _USER_TEL_KEYS:
+        raise WireError("user telemetry has the wrong fields")
+    if any(tel[k] is not None for k in TEL_FIELDS):
+        raise WireError("a user outbox's e, gains, fbest and fmean are null")
+    return {**tel, "u": check_user_telemetry(tel["u"])}
+
+
 def _check_tel(tel: Any) -> Telemetry:
     if not isinstance(tel, dict) or set(tel) != TEL_FIELDS:
         raise WireError("telemetry has the wrong fields")
@@ -213,13 +273,16 @@ def encode_outbox(out: Outbox) -> bytes:
     return encode({"schema": SCHEMA_VERSION, "kind": "out", **out})
 
 
-def decode_outbox(data: bytes, expect_id: int | None = None) -> dict[str, Any]:
+def decode_outbox(data: bytes, expect_id: int | None = None, user: bool = False
+                  ) -> dict[str, Any]:
     """`read_outbox`, typed as a plain dict for the callers not yet on `Outbox`."""
-    return cast(dict[str, Any], read_outbox(data, expect_id))
+    return cast(dict[str, Any], read_outbox(data, expect_id, user))
 
 
-def read_outbox(data: bytes, expect_id: int | None = None) -> Outbox:
-    """Decode and check a robot's outbox; `expect_id` rejects a message claiming another id."""
+def read_outbox(data: bytes, expect_id: int | None = None, user: bool = False) -> Outbox:
+    """Decode and check a robot's outbox; `expect_id` rejects a message claiming another id.
+    `user`: a run of a user controller, whose broadcast is the USER_BROADCAST envelope and
+    whose telemetry has `u` (any other form is refused: one run uses one form)."""
     msg = _unpack(data)
     if msg.get("kind") != "out" or msg.keys() != _OUT_KEYS:
         raise WireError("not an outbox")
@@ -231,8 +294,10 @@ def read_outbox(data: bytes, expect_id: int | None = None) -> Outbox:
         "seq": _int(msg["seq"], "seq", 0, SEQ_MAX),
         "tick": _int(msg["tick"], "tick", 0, SEQ_MAX),
         "cmd": _floats(msg["cmd"], "cmd", 2),
-        "bc": check_broadcast(msg["bc"]),
-        "tel": _check_tel(msg["tel"]),
+        "bc": check_user_broadcast(msg["bc"]) if user  # type: ignore[typeddict-item]
+        else check_broadcast(msg["bc"]),
+        "tel": _check_user_tel(msg["tel"]) if user  # type: ignore[typeddict-item]
+        else _check_tel(msg["tel"]),
     }
 
 
@@ -282,16 +347,17 @@ def encode_inbox_entries(to: int, seq: int, tick: int, t: float, heading: float,
 
 
 def decode_inbox(data: bytes, expect_to: int | None = None,
-                 check_content: bool = True) -> dict[str, Any]:
+                 check_content: bool = True, user: bool = False) -> dict[str, Any]:
     """`read_inbox`, typed as a plain dict for the callers not yet on `Inbox`."""
-    return cast(dict[str, Any], read_inbox(data, expect_to, check_content))
+    return cast(dict[str, Any], read_inbox(data, expect_to, check_content, user))
 
 
-def read_inbox(data: bytes, expect_to: int | None = None, check_content: bool = True) -> Inbox:
+def read_inbox(data: bytes, expect_to: int | None = None, check_content: bool = True,
+               user: bool = False) -> Inbox:
     """Decode and check an inbox (the pair of `encode_inbox`). check_content=False skips
     the per-detection and per-broadcast checks: only for bytes the caller's own world just
     encoded (the in-process engine), whose broadcasts `read_outbox` already checked on their
-    way in."""
+    way in. `user`: the broadcasts are user envelopes (`check_user_broadcast`)."""
     msg = _unpack(data)
     if msg.get("kind") != "in" or msg.keys() != _IN_KEYS:
         raise WireError("not an inbox")
@@ -314,7 +380,10 @@ def read_inbox(data: bytes, expect_to: int | None = None, check_content: bool = 
         if type(e) is not list or len(e) != 2:
             raise WireError("a broadcast entry is [id, broadcast]")
         _int(e[0], "bc id", 0, MAX_ID)
-        check_broadcast(e[1])
+        if user:
+            check_user_broadcast(e[1])
+        else:
+            check_broadcast(e[1])
     return {
         "to": to,
         "seq": _int(msg["seq"], "seq", 0, SEQ_MAX),

@@ -27,8 +27,11 @@ EPOCH_MAX = 2**31  # leadership epochs saturate here (agents/election.py)
 LIMIT_ABS = 1e9  # any float beyond this is nonsense for this world
 ANGLE_ABS = 4.0  # headings are wrapped to [-pi, pi); anything beyond +-4 rad is not one
 MAX_REASON_CHARS = 1000  # a failed status's reason: one line
+USER_BC_MAX_BYTES = 1024  # a user controller's broadcast, msgpack-encoded (agents/api.py)
+USER_TEL_MAX = 32  # numbers in a user controller's telemetry
+USER_NAME_MAX = 32  # characters of a user telemetry name
 ROLES = ("leader", "follower")
-STATUS_EVENTS = ("ready", "progress", "fault", "done", "failed")
+STATUS_EVENTS = ("ready", "progress", "fault", "done", "failed", "controller_error")
 # world.faults event kinds: a fault kind of model.faultplan.KINDS, or the end of one
 FAULT_EVENT_KINDS = ("crash", "pause", "resume", "restart", "drop", "drop_end", "latency",
                      "latency_end", "partition", "heal", "noise", "noise_end", "arrive",
@@ -85,6 +88,19 @@ BROADCAST: tuple[Field, ...] = (
       "the leader's left wing length as relayed with lh, -1 unknown (docs/method.md)"),
     F("wlr", "int", -1, MAX_ROBOTS, "", "the same, right wing"),
 )
+# A user controller's broadcast (`--controller`, agents/api.py) travels in this envelope
+# instead of BROADCAST: the world reads the fields it scores and records (the formation
+# the controller declares), the robots hear `u`. One run uses one of the two forms.
+USER_BROADCAST: tuple[Field, ...] = (
+    F("role", "str", choices=ROLES, meaning="the role it declares (Action.leader)"),
+    F("side", "int", -1, 1, "", "the wing it declares: +1 left, -1 right, 0 none"),
+    F("target", "int", -1, MAX_ID, "", "the robot whose slot it declares to track, -1 none"),
+    F("epoch", "int", 0, 0, "", "always 0 (no election protocol)"),
+    F("lid", "int", -1, MAX_ID, "", "its own id if it declares the lead, else -1"),
+    F("cand", "int", -1, -1, "", "always -1 (no election protocol)"),
+    F("u", "object", meaning=f"the controller's own broadcast: a map with str keys of at most "
+      f"{USER_BC_MAX_BYTES} bytes msgpack-encoded; neighbours receive it as sent"),
+)
 TELEMETRY: tuple[Field, ...] = (
     F("e", "list[float]|null", -LIMIT_ABS, LIMIT_ABS, "m, m, rad",
       "own tracking error (null: not tracking)", "e_x, e_y, e_theta, (5)", length=3),
@@ -95,6 +111,11 @@ TELEMETRY: tuple[Field, ...] = (
       "BSO-OS fitness"),
     F("fmean", "float|null", -LIMIT_ABS, LIMIT_ABS, "", "mean fitness of its population",
       "BSO-OS fitness"),
+)
+USER_TELEMETRY_EXTRA: tuple[Field, ...] = (
+    F("u", "object", meaning=f"a user controller's telemetry (then e, gains, fbest and fmean "
+      f"are null): at most {USER_TEL_MAX} finite numbers by names of at most {USER_NAME_MAX} "
+      "characters; recorded, never forwarded"),
 )
 OUTBOX: tuple[Field, ...] = (
     F("id", "int", 0, MAX_ID, "", "sender; must match the id in the key"),
@@ -182,6 +203,14 @@ STATUS: dict[str, tuple[Field, ...]] = {
     "failed": (
         F("reason", "str", meaning="one line", max_len=MAX_REASON_CHARS),
         F("missing", "list[int]", 0, MAX_ID, "", "robots not up", max_len=MAX_ROBOTS),
+    ),
+    # published by a robot process on bso/R/robot/i/status (not by the world), once, just
+    # before it exits with EXIT_CONTROLLER_ERROR (wire/status.py)
+    "controller_error": (
+        F("id", "int", 0, MAX_ID, "", "the robot whose controller failed"),
+        F("tick", "int", 0, SEQ_MAX, "", "the tick it failed at"),
+        F("reason", "str", meaning="one line: file:line of the controller's code and the error",
+          max_len=MAX_REASON_CHARS),
     ),
 }
 del F

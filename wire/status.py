@@ -1,4 +1,6 @@
-"""world/status: the world's ready, progress, fault, done and failed reports, as JSON maps.
+"""world/status: the world's ready, progress, fault, done and failed reports, as JSON maps;
+and robot/i/status, where a robot process reports its controller's failure
+("controller_error", the same encoding).
 
 One map per report, `{"event": E, ...}` with exactly the fields of E's table in
 wire/schema.py (STATUS). Anyone on the bus may publish on the key (docs/faults.md), so a
@@ -16,6 +18,12 @@ from typing import Any, cast
 from wire.messages import WireError
 from wire.schema import MAX_STATUS_BYTES, STATUS, Field
 from wire.types import Status
+
+# exit codes of a robot process (agents/node.py) the launcher names (launcher/spawn.py)
+EXIT_IDLE = 3  # no inbox and no world status for --idle-timeout seconds
+EXIT_CONTROLLER_ERROR = 4  # its controller raised or returned what the API refuses; it
+# published a "controller_error" status first (agents/api.py, docs/controllers.md)
+EXIT_NAMES = {EXIT_IDLE: "idle timeout", EXIT_CONTROLLER_ERROR: "controller error"}
 
 
 def encode_status(event: str, **fields: Any) -> bytes:

@@ -127,7 +127,18 @@ class FailedStatus(TypedDict):
     missing: list[int]
 
 
-Status = ReadyStatus | ProgressStatus | FaultStatus | DoneStatus | FailedStatus
+class ControllerErrorStatus(TypedDict):
+    """schema.STATUS["controller_error"]: a robot's controller failed (robot/i/status)."""
+
+    event: Literal["controller_error"]
+    id: int
+    tick: int
+    reason: str
+
+
+Status = (ReadyStatus | ProgressStatus | FaultStatus | DoneStatus | FailedStatus
+          | ControllerErrorStatus)
 STATUS_TYPES: dict[str, type] = {"ready": ReadyStatus, "progress": ProgressStatus,
                                  "fault": FaultStatus, "done": DoneStatus,
-                                 "failed": FailedStatus}
+                                 "failed": FailedStatus,
+                                 "controller_error": ControllerErrorStatus}

@@ -98,8 +98,9 @@ class Mailbox:
     its key, ticks ahead of the open tick or more than TICK_WINDOW ahead."""
 
     def __init__(self, counters: Counters, n: int, run: str,
-                 clock: Clock = time.monotonic) -> None:
-        self.n, self.run, self.clock = n, run, clock
+                 clock: Clock = time.monotonic, user: bool = False) -> None:
+        """`user`: outboxes carry a user controller's broadcast envelope (wire.schema)."""
+        self.n, self.run, self.clock, self.user = n, run, clock, user
         self.cond = threading.Condition()
         self.by_tick: dict[int, dict[int, Outbox]] = {}
         self.latest: dict[int, Outbox] = {}
@@ -115,7 +116,7 @@ class Mailbox:
         try:
             if rid is None or rid >= self.n:
                 raise WireError(f"no robot of this run publishes on {key}")
-            out = decode_outbox(data, expect_id=rid)
+            out = decode_outbox(data, expect_id=rid, user=self.user)
             if out["tick"] > self.integrated + 1 + TICK_WINDOW:
                 raise WireError(f"tick {out['tick']} is too far ahead")
             if out["tick"] > self.opened:
@@ -233,10 +234,20 @@ class TickLoop:
     def step(self, k: int, ex: Exchange, sink: TickSink | None = None) -> float:
         """Tick k: faults, inboxes, exchange, scoring, recording, integration. Returns the
         swarm-mean true error (NaN while a follower tracks nobody)."""
+        alive, inboxes = self.begin(k, ex)
+        return self.finish(k, alive, ex.exchange(k, inboxes), sink)
+
+    def begin(self, k: int, ex: Exchange) -> tuple[list[int], dict[int, bytes]]:
+        """The first half of `step`: tick k's faults, then the inboxes of the robots that
+        run (for a driver that gets the outboxes elsewhere: the PettingZoo environment)."""
         for ev in self.runner.begin_tick(k):
             ex.on_fault(k, ev)
         alive = sorted(set(self.runner.stepped) & ex.live())
-        outs = ex.exchange(k, self.world.inbox_bytes(alive))
+        return alive, self.world.inbox_bytes(alive)
+
+    def finish(self, k: int, alive: list[int], outs: dict[int, Outbox],
+               sink: TickSink | None = None) -> float:
+        """The second half of `step`: score tick k, record it, integrate the outboxes."""
         w = self.world
         err = self.log.record(k, w.poses, outs, w.present)
         if self.plan:

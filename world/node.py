@@ -30,9 +30,9 @@ from typing import Any
 
 from model.spec import RunSpec
 from wire import keys
-from wire.messages import outbox_rows, truth_message
+from wire.messages import WireError, outbox_rows, truth_message
 from wire.proc import die_with_parent, stop_event
-from wire.status import encode_status
+from wire.status import decode_status, encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 from world.faults import PROCESS_KINDS, describe_event
 from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, message_counts
@@ -106,7 +106,8 @@ class BusExchange:
 
         self.cfg, self.stop, self.status = cfg, stop, status
         self.counters = Counters()
-        self.mail = Mailbox(self.counters, cfg.spec.n, cfg.run)
+        self.mail = Mailbox(self.counters, cfg.spec.n, cfg.run, user=cfg.spec.control.user)
+        self.controller_errors: list[dict[str, Any]] = []  # robot/i/status reports
         self.liveness = Liveness(cfg.spec.n)
         self.tick_now = 0
         self.control = Control(cfg.control_fd)
@@ -122,6 +123,24 @@ class BusExchange:
         line = self.mail.on_sample(key, data)
         if line is not None:  # each kind once; the counts are in summary.json
             print(f"world: {line}", file=sys.stderr)
+
+    def on_robot_status(self, key: str, data: bytes) -> None:
+        """A robot's controller failed (it exits next): kept for the summary, said once.
+        Only a report on the robot's own key, naming itself, counts."""
+        rid = keys.robot_id_of(key, self.cfg.run)
+        try:
+            st = decode_status(data)
+        except WireError:
+            return
+        if st["event"] != "controller_error" or st["id"] != rid:
+            return
+        err = {"id": st["id"], "tick": st["tick"], "reason": st["reason"]}
+        with self.mail.cond:
+            if err in self.controller_errors:
+                return
+            self.controller_errors.append(err)
+        print(f"world: robot {rid}: controller error at tick {st['tick']}: {st['reason']}",
+              file=sys.stderr)
 
     def live(self) -> set[int]:
         return self.liveness()
@@ -217,6 +236,8 @@ def run(cfg: WorldNodeConfig) -> int:
     subs = [
         session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
             str(s.key_expr), s.payload.to_bytes())),
+        session.declare_subscriber(keys.all_robot_status(cfg.run), lambda s: ex.on_robot_status(
+            str(s.key_expr), s.payload.to_bytes())),
         session.liveliness().declare_subscriber(
             keys.all_alive_robots(cfg.run), lambda s: ex.liveness.on_sample(
                 str(s.key_expr), s.kind == zenoh.SampleKind.PUT, ex.tick_now), history=True),
@@ -284,9 +305,19 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
         lv = list(ex.liveness.events)
     loop.summary({"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
                   "ready_s": ready_s},
-                 {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv})
+                 {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv,
+                  **_controller_errors(spec, ex)})
     status("done", steps=done, interrupted=done < spec.steps)
     return 0 if done == spec.steps else 130
+
+
+def _controller_errors(spec: RunSpec, ex: BusExchange) -> dict[str, Any]:
+    """summary.json `controller_errors` of a user controller's run (docs/controllers.md)."""
+    if not spec.control.user:
+        return {}
+    with ex.mail.cond:
+        return {"controller_errors": sorted(ex.controller_errors,
+                                            key=lambda e: (e["tick"], e["id"]))}
 
 
 def main(argv: list[str] | None = None) -> int:
