@@ -48,3 +48,35 @@ def robot_factory(spec: RunSpec) -> RobotFactory:
         return ControllerRobot(cls, setup, paper=paper)
 
     return make
+
+
+def resolve_controller(spec: RunSpec, set_behaviour: bool = False) -> RunSpec:
+    """The spec with its controller checked once, here: it loads and is a Controller, and
+    the run is scored as it declares (behaviour "formation" if its class says formation =
+    True, else "flocking"). set_behaviour: make it so (the command line, no --behaviour
+    given); else a mismatch is refused. A file path is made absolute. SpecError, one line."""
+    from dataclasses import replace as _replace
+    from pathlib import Path
+
+    from agents.api import ControllerLoadError, load_controller
+    from agents.robot import PaperController
+    from model.spec import SpecError
+
+    c = spec.control
+    if c.controller is None:
+        return spec
+    try:
+        cls = load_controller(c.controller)
+    except ControllerLoadError as exc:
+        raise SpecError(str(exc)) from None
+    if cls is PaperController:  # the built-in by name: the default run
+        return _replace(spec, control=_replace(c, controller=None, controller_params=None))
+    name = c.controller
+    mod, _, cls_name = name.rpartition(":")
+    if mod.endswith(".py"):
+        name = f"{Path(mod).resolve()}:{cls_name}"
+    want = "formation" if cls.formation else "flocking"
+    if c.behaviour != want and not set_behaviour:
+        raise SpecError(f"control.behaviour is {c.behaviour!r} but controller {c.controller} "
+                        f"declares formation = {cls.formation} (behaviour {want!r})")
+    return _replace(spec, control=_replace(c, controller=name, behaviour=want)).check()

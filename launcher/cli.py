@@ -100,6 +100,49 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_controller_options(p: argparse.ArgumentParser) -> None:
+    """Bring your own controller (agents/api.py, docs/controllers.md)."""
+    p.add_argument("--controller", default=None, metavar="MODULE:CLASS",
+                   help="run a controller of your own in every robot: module:Class or "
+                   "path/to/file.py:Class (docs/controllers.md); default the paper's")
+    p.add_argument("--controller-params", type=_json_object, default=None, metavar="JSON",
+                   help="a JSON object handed to the controller's reset (Setup.params)")
+
+
+def _json_object(text: str) -> dict[str, object]:
+    import json
+
+    try:
+        v = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--controller-params is not JSON: {exc}") from None
+    if not isinstance(v, dict):
+        raise argparse.ArgumentTypeError(f"--controller-params must be a JSON object, got "
+                                         f"{text!r}")
+    return v
+
+
+def _with_controller(args: argparse.Namespace, spec: RunSpec) -> RunSpec:
+    """The spec with --controller and --controller-params, checked once (it loads, it is a
+    Controller); one line and exit 2 otherwise."""
+    from dataclasses import replace
+
+    from agents.config import resolve_controller
+
+    name, params = getattr(args, "controller", None), getattr(args, "controller_params", None)
+    if args.spec is None and name is None and params is not None:
+        _fail("--controller-params needs --controller")
+    try:
+        if args.spec is None and name is not None:
+            spec = replace(spec, control=replace(spec.control, controller=name,
+                                                 controller_params=params)).check()
+        return resolve_controller(spec, set_behaviour=args.spec is None
+                                  and args.behaviour is None)
+    except SpecError as exc:
+        _fail(str(exc))
+    raise AssertionError("unreachable")
+
+
 def _margin(text: str) -> float:
     try:
         v = float(text)
@@ -131,7 +174,8 @@ SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route"
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
-                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"))
+                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"),
+                ("controller", "--controller"), ("controller_params", "--controller-params"))
 
 
 def _fail(message: str) -> None:
@@ -265,7 +309,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from launcher.report import summary_lines
 
-    spec = spec_from_args(args, "simulate")
+    spec = _with_controller(args, spec_from_args(args, "simulate"))
     out = out_dir(args, "simulate", spec)
     bar = Progress(spec.steps, "simulate", enabled=False if args.quiet else None)
     summary = run_inprocess(spec, out, lambda k, e: bar.update(
@@ -275,7 +319,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         print(line)
     print(f"outputs in {out}/ (spec.json, summary.json, swarm.csv, robots.csv, poses.csv"
           f"{', run.rrd' if spec.record.enabled else ''})")
-    return 0
+    errors = summary.get("controller_errors") or []
+    for e in errors:
+        print(f"simulate: robot {e['id']} failed at tick {e['tick']}: {e['reason']}",
+              file=sys.stderr)
+    return 1 if errors else 0
 
 
 def _command_line() -> str:
@@ -308,7 +356,7 @@ def _positive_float(name: str):  # type: ignore[no-untyped-def]
 def cmd_spawn(args: argparse.Namespace) -> int:
     from launcher.spawn import SpawnConfig, spawn
 
-    spec = spec_from_args(args, "spawn")
+    spec = _with_controller(args, spec_from_args(args, "spawn"))
     out = out_dir(args, "spawn", spec)
     return spawn(SpawnConfig(spec, out, quiet=args.quiet, command_line=_command_line()))
 
@@ -377,7 +425,7 @@ def _check_transport(args: argparse.Namespace, *endpoints: str) -> None:
 def _saved_spec(args: argparse.Namespace, command: str) -> tuple[RunSpec, Path, Path]:
     """For the processes of a run spread over machines: the spec (from --spec FILE or the
     options), the output folder and the spec file the processes read."""
-    spec = spec_from_args(args, command)
+    spec = _with_controller(args, spec_from_args(args, command))
     out = out_dir(args, command, spec)
     path = out / "spec.json"
     spec.save(path)
@@ -643,11 +691,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
     sim = sub.add_parser("simulate", help="world and all robots in one process (deterministic)")
     _add_run_options(sim, default_n=11, default_steps=1000)
+    _add_controller_options(sim)
     _add_record_options(sim)
     _add_fault_options(sim)
     sim.set_defaults(func=cmd_simulate)
     sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
     _add_run_options(sp, default_n=21, default_steps=600)
+    _add_controller_options(sp)
     _add_record_options(sp)
     _add_fault_options(sp)
     sp.add_argument("--rate", type=_positive_float("--rate"), default=None,
@@ -661,6 +711,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_spawn)
     wo = sub.add_parser("world", help="the world process alone, connected to a router")
     _add_run_options(wo, default_n=21, default_steps=600)
+    _add_controller_options(wo)
     _add_fault_options(wo)
     _add_bus_options(wo)
     wo.add_argument("--rate", type=_positive_float("--rate"), default=None)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.api import ControllerError
-from agents.config import robot_factory
+from agents.config import resolve_controller, robot_factory
 from model.spec import RunSpec
 from wire.messages import decode_inbox, decode_outbox, encode, outbox_message, outbox_rows
 from world.lockstep import Outbox, TickLoop
@@ -102,7 +102,7 @@ def run_inprocess(spec: RunSpec, out_dir: Path | None, on_step: StepHook | None 
     given) and, if spec.record.enabled, the Rerun recording out_dir/run.rrd
     (docs/recording.md); return the summary. On Ctrl-C the recording is closed (footer
     written) and the summary of the ticks run is written before the interrupt goes on."""
-    spec.check()
+    spec = resolve_controller(spec.check())
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         spec.save(out_dir / "spec.json")

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from launcher.progress import Progress
 from launcher.supervision import ChildEvent, ChildMachine, ChildState, Phase, next_phase
 from model.spec import RunSpec
 from wire import access
+from wire.status import EXIT_NAMES
 
 ACL_ENV = "BSO_BUS_ACL"  # "off": no access control (benchmarks only: docs/security.md)
 STOP_GRACE_S = 5.0
@@ -290,7 +291,8 @@ class Supervisor:
             if ch.machine.exit_expected or rc == 0 or ch.role not in ("robot", "recorder"):
                 continue
             who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
-            how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
+            how = f"signal {-rc}" if rc < 0 else f"exit code {rc}" + (
+                f" ({EXIT_NAMES[rc]})" if rc in EXIT_NAMES else "")
             msg = f"{who} (pid {ch.proc.pid}) ended during the run with {how}"
             if msg not in self.unexpected:
                 self.unexpected.append(msg)
@@ -419,7 +421,11 @@ def spawn(cfg: SpawnConfig) -> int:
     # politely, and SIGTERM is a polite stop too
     signal.signal(signal.SIGINT, interrupt)
     signal.signal(signal.SIGTERM, interrupt)
-    spec = cfg.spec.check()
+    from agents.config import resolve_controller
+
+    spec = resolve_controller(cfg.spec.check())  # it loads here before any process starts
+    if spec != cfg.spec:
+        cfg = replace(cfg, spec=spec)
     sup = Supervisor(cfg)
     cfg.out.mkdir(parents=True, exist_ok=True)
     spec.save(sup.spec_path)
@@ -604,6 +610,9 @@ def _finish(sup: Supervisor, cfg: SpawnConfig, world_rc: int | None, interrupted
     path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     for text in _console_lines(summary):
         print(text)
+    for e in summary.get("controller_errors") or []:
+        print(f"launcher: robot {e['id']} failed at tick {e['tick']}: {e['reason']}",
+              file=sys.stderr)
     if code != 0:
         print(f"launcher: {line}; outputs in {cfg.out}/", file=sys.stderr)
         return code
