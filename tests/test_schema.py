@@ -58,6 +58,7 @@ STATUS_EXAMPLES: dict[str, dict[str, Any]] = {
               "detail": {"remove": False, "leader": True, "signalled": True}},
     "done": {"steps": 100, "interrupted": False},
     "failed": {"reason": "robots [3] not ready", "missing": [3]},
+    "controller_error": {"id": 3, "tick": 12, "reason": "step: ctl.py:9: KeyError: 'y'"},
 }
 
 

@@ -152,7 +152,7 @@ def test_acl_is_default_deny_and_names_every_identity() -> None:
     robot1 = [r for r in acl["rules"] if r["id"].startswith("robot-1-")]
     puts = [k for r in robot1 if r["flows"] == ["ingress"] and "put" in r["messages"]
             for k in r["key_exprs"]]
-    assert puts == ["bso/R/robot/1/out"]
+    assert puts == ["bso/R/robot/1/out", "bso/R/robot/1/status"]  # its own keys only
     assert not any("@" in k for r in acl["rules"] for k in r["key_exprs"])
 
 

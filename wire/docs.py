@@ -26,6 +26,8 @@ from wire.schema import (
     STATUS_EVENTS,
     TELEMETRY,
     TRUTH,
+    USER_BROADCAST,
+    USER_TELEMETRY_EXTRA,
     Field,
 )
 
@@ -36,6 +38,10 @@ _SECTIONS: tuple[tuple[str, tuple[Field, ...]], ...] = (
     ("outbox (robot i -> world, one per tick; key bso/R/robot/i/out)", OUTBOX),
     ("broadcast (the outbox's `bc`)", BROADCAST),
     ("telemetry (the outbox's `tel`)", TELEMETRY),
+    ("user broadcast (the outbox's `bc` in a run of a user's controller, `--controller`: "
+     "docs/controllers.md)", USER_BROADCAST),
+    ("user telemetry (the outbox's `tel` in such a run: the fields above, all null, and)",
+     USER_TELEMETRY_EXTRA),
     ("inbox (world -> robot i, one per tick; key bso/R/robot/i/in)", INBOX),
     ("a detection (an entry of the inbox's `det`)", DETECTION),
     ("world/tick (world -> recorder and observers, one per tick)", TRUTH),
@@ -85,7 +91,8 @@ def render_docs() -> str:
         out += [f"**{title}**", "", *render_table(fields), ""]
     out += ["**world/status** (world -> launcher, robots, recorder; JSON, one map with "
             f"`event` in {', '.join(f'`{e}`' for e in STATUS_EVENTS)} and exactly the fields "
-            f"of its event; at most {MAX_STATUS_BYTES // 1024} KiB; `wire.status`)", ""]
+            f"of its event; at most {MAX_STATUS_BYTES // 1024} KiB; `wire.status`; "
+            "`controller_error` comes from a robot on bso/R/robot/i/status instead)", ""]
     for event, fields in STATUS.items():
         out += [f"`{event}`:", "", *render_table(fields), ""]
     return "\n".join([*out, END])
