@@ -211,10 +211,10 @@ def _where(exc: BaseException, prefer: str | None = None) -> str:
     frames = traceback.extract_tb(exc.__traceback__)
     want = None if prefer is None else os.path.abspath(prefer)
     mine = [f for f in frames if want is not None and os.path.abspath(f.filename) == want]
-    frame = (mine or frames or [None])[-1]
     msg = f"{type(exc).__name__}: {exc}".splitlines()[0] if str(exc) else type(exc).__name__
-    if frame is None:
+    if not (mine or frames):
         return msg
+    frame = (mine or frames)[-1]
     return f"{_short(frame.filename)}:{frame.lineno}: {msg}"
 
 

@@ -75,8 +75,9 @@ def resolve_controller(spec: RunSpec, set_behaviour: bool = False) -> RunSpec:
     mod, _, cls_name = name.rpartition(":")
     if mod.endswith(".py"):
         name = f"{Path(mod).resolve()}:{cls_name}"
-    want = "formation" if cls.formation else "flocking"
+    formation: bool = getattr(cls, "formation")  # noqa: B009 - checked by load_controller
+    want = "formation" if formation else "flocking"
     if c.behaviour != want and not set_behaviour:
         raise SpecError(f"control.behaviour is {c.behaviour!r} but controller {c.controller} "
-                        f"declares formation = {cls.formation} (behaviour {want!r})")
+                        f"declares formation = {formation} (behaviour {want!r})")
     return _replace(spec, control=_replace(c, controller=name, behaviour=want)).check()

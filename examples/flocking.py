@@ -6,8 +6,9 @@ cohesion from what the robot senses and hears, no leader, no world coordinates.
 Each robot broadcasts its compass heading. Every tick it adds three vectors in its own
 frame: away from neighbours closer than `separation_m` (weighted by how close), towards the
 mean of the headings it heard (alignment, a unit vector) and towards the centroid of the
-robots it senses (cohesion, at most a unit vector); it turns towards the sum and drives at cruise speed, slower when the sum points
-away. Params (--controller-params JSON): any of the class attributes below.
+robots it senses (cohesion, at most a unit vector); it turns towards the sum and drives at
+cruise speed, slower when the sum points away. Params (--controller-params JSON): any of
+the class attributes below.
 """
 
 from __future__ import annotations

@@ -87,7 +87,7 @@ def run_one(job: tuple[Cell, int, int]) -> dict[str, Any]:
     t0 = time.perf_counter()
     for k in range(steps):
         loop.step(k, robots)
-        tuner = robots.robots[PROBE_ROBOT].tuner
+        tuner = robots.robots[PROBE_ROBOT].controller.robot.tuner  # the PaperController's
         if tuner is not None and k >= steps // 2 and tuner.last_update is not seen:
             seen = tuner.last_update
             updates.append(seen)  # type: ignore[arg-type]
