@@ -19,7 +19,14 @@ from typing import Any
 from agents.api import ControllerError
 from agents.config import resolve_controller, robot_factory
 from model.spec import RunSpec
-from wire.messages import decode_inbox, decode_outbox, encode, outbox_message, outbox_rows
+from wire.messages import (
+    decode_inbox,
+    decode_outbox,
+    encode,
+    outbox_message,
+    outbox_rows,
+    user_values,
+)
 from world.lockstep import Outbox, TickLoop
 from world.recording import end_line, tick_frame
 
@@ -87,13 +94,15 @@ class RobotObjects:
 class RecorderSink:
     """A tick's frame straight into this process's Recorder (world/recording.py)."""
 
-    def __init__(self, rec: Any) -> None:
-        self.rec, self.rate = rec, TickRate()
+    def __init__(self, rec: Any, user: bool = False) -> None:
+        self.rec, self.rate, self.user = rec, TickRate(), user
 
     def tick(self, loop: TickLoop, k: int, alive: list[int], outs: dict[int, Outbox]) -> None:
         w = loop.world
         self.rec.add(tick_frame(k, w.poses, outbox_rows(outs), w.inbox_ids, loop.log.l_d,
                                 (len(outs), 0, 0), self.rate.tick(), w.present))
+        if self.user:  # a user controller's numbers, as the recorder gets them on the bus
+            self.rec.user_values(k, {int(i): v for i, v in user_values(outs).items()})
 
 
 def run_inprocess(spec: RunSpec, out_dir: Path | None, on_step: StepHook | None = None,
@@ -110,7 +119,7 @@ def run_inprocess(spec: RunSpec, out_dir: Path | None, on_step: StepHook | None 
     rec = _recorder(spec, out_dir, command_line) \
         if spec.record.enabled and out_dir is not None else None
     robots = RobotObjects(spec, loop.world.ids, rec)
-    sink = RecorderSink(rec) if rec is not None else None
+    sink = RecorderSink(rec, spec.control.user) if rec is not None else None
     t0 = time.perf_counter()
     try:
         for k in range(spec.steps):

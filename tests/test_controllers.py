@@ -226,3 +226,27 @@ def test_a_spec_with_a_controller_round_trips() -> None:
     spec = spec_for(3, 5, 1, controller="examples.flocking:Reynolds",
                     controller_params={"w_alignment": 2.0}, behaviour="flocking")
     assert RunSpec.from_json(spec.to_json()) == spec
+
+
+# -- recording: a user's broadcast fields and telemetry as per-robot series -----------------------
+def test_the_recording_shows_a_user_controllers_numbers(tmp_path: Path) -> None:
+    from test_recording import entity_paths, scalars
+
+    got = {}
+    for engine in ("simulate", "spawn"):
+        out = tmp_path / engine
+        p = subprocess.run([sys.executable, "-m", "launcher.cli", engine, "--controller",
+                            "examples.flocking:Reynolds", "--n", "5", "--steps", "40",
+                            "--out", str(out), "--quiet"], capture_output=True, text=True,
+                           cwd=ROOT, timeout=240)
+        assert p.returncode == 0, p.stderr[-2000:]
+        rrd = out / "run.rrd"
+        paths = entity_paths(rrd)
+        assert {"/robots/3/broadcast/heading", "/robots/3/telemetry/neighbours",
+                "/robots/3/telemetry/steer_rad"} <= paths
+        got[engine] = scalars(rrd, "/robots/3/broadcast/heading")
+    (ts, vs), (tp, vp) = got["simulate"], got["spawn"]
+    assert ts.tolist() == tp.tolist() == list(range(40)) and np.array_equal(vs, vp)
+    poses = np.loadtxt(tmp_path / "simulate" / "poses.csv", delimiter=",", skiprows=1)
+    theta3 = poses[poses[:, 1] == 3][:, 4]  # the compass heading it broadcast, 4 decimals
+    assert np.allclose(vs.ravel(), theta3[:40], atol=1e-4)

@@ -46,6 +46,7 @@ from wire.schema import (
     USER_BROADCAST,
     USER_NAME_MAX,
     USER_TEL_MAX,
+    USER_VALUES_MAX,
 )
 from wire.types import Broadcast, Inbox, Outbox, Telemetry, Truth
 
@@ -416,9 +417,39 @@ def outbox_rows(outs: dict[int, dict[str, Any]]) -> Any:
     return np.array(rows, dtype="<f8").reshape(-1, len(OUT_ROW_FIELDS))
 
 
+def user_values(outs: dict[int, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Per robot (id as a str), the numbers a user controller's outbox carries, for the
+    recording: its broadcast's number and bool fields as `broadcast/NAME` and its telemetry
+    as `telemetry/NAME`, at most USER_VALUES_MAX (the first by name). {} for paper outboxes."""
+    out: dict[str, dict[str, float]] = {}
+    for i, o in outs.items():
+        u = o["bc"].get("u")
+        if u is None:
+            continue
+        vals = {f"broadcast/{k}": float(v) for k, v in u.items()
+                if type(v) in (int, float, bool) and len(k) <= USER_NAME_MAX}
+        vals.update({f"telemetry/{k}": v for k, v in o["tel"]["u"].items()})
+        out[str(i)] = {k: vals[k] for k in sorted(vals)[:USER_VALUES_MAX]}
+    return out
+
+
+def _check_user_values(u: Any, n: int) -> dict[int, dict[str, float]]:
+    if type(u) is not dict:
+        raise WireError("user must be a map")
+    out = {}
+    for k, vals in u.items():
+        if type(k) is not str or not k.isdigit() or not int(k) < n or type(vals) is not dict \
+                or len(vals) > USER_VALUES_MAX:
+            raise WireError("user must map robot ids to at most USER_VALUES_MAX numbers")
+        out[int(k)] = {str(name): float(v) for name, v in vals.items()
+                       if type(name) is str and type(v) in (int, float)}
+    return out
+
+
 def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
                   det: list[list[int]], msgs: list[int], wall_s: float,
-                  absent: list[int] | None = None) -> bytes:
+                  absent: list[int] | None = None,
+                  user: dict[str, dict[str, float]] | None = None) -> bytes:
     """world/tick: the ground truth of tick k for observers and the recorder: poses before
     the tick's move (float64 N x 3), the outboxes integrated at it (`outbox_rows`), the ids
     whose broadcast each inbox of the tick carried, after any link faults (int32,
@@ -430,7 +461,8 @@ def truth_message(tick: int, t: float, poses: Any, alive: Any, rows: Any,
                    "alive": sorted(alive), "outs": rows.astype("<f8").tobytes(),
                    "det": np.array([j for d in det for j in d], dtype="<i4").tobytes(),
                    "det_n": np.array([len(d) for d in det], dtype="<i4").tobytes(),
-                   "msgs": msgs, "wall_s": wall_s, "absent": sorted(absent or [])})
+                   "msgs": msgs, "wall_s": wall_s, "absent": sorted(absent or []),
+                   "user": user or {}})
 
 
 encode_truth = truth_message  # the pair of read_truth
@@ -490,4 +522,5 @@ def read_truth(data: bytes, n: int) -> Truth:
         "det": [flat[b - c:b] for b, c in zip(ends, counts.tolist(), strict=True)],
         "msgs": [_int(c, "counter", 0, SEQ_MAX) for c in msgs],
         "wall_s": _float(msg["wall_s"], "wall_s", 0.0),
+        "user": _check_user_values(msg["user"], n),
     }

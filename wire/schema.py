@@ -30,6 +30,7 @@ MAX_REASON_CHARS = 1000  # a failed status's reason: one line
 USER_BC_MAX_BYTES = 1024  # a user controller's broadcast, msgpack-encoded (agents/api.py)
 USER_TEL_MAX = 32  # numbers in a user controller's telemetry
 USER_NAME_MAX = 32  # characters of a user telemetry name
+USER_VALUES_MAX = 64  # numbers per robot a world/tick carries of a user's outbox
 ROLES = ("leader", "follower")
 STATUS_EVENTS = ("ready", "progress", "fault", "done", "failed", "controller_error")
 # world.faults event kinds: a fault kind of model.faultplan.KINDS, or the end of one
@@ -161,6 +162,8 @@ TRUTH: tuple[Field, ...] = (
     F("wall_s", "float", 0.0, LIMIT_ABS, "s", "wall-clock seconds since the first tick"),
     F("absent", "list[int]", 0, MAX_ROBOTS - 1, "", "ids of bodies not in the world (crashed "
       "with remove, or not arrived yet: docs/faults.md)", max_len=MAX_ROBOTS),
+    F("user", "object", meaning="a user controller's run: per robot id (a str) the numbers its "
+      "outbox carried, `broadcast/NAME` and `telemetry/NAME` (docs/controllers.md); {} else"),
 )
 OUT_ROW: tuple[Field, ...] = (
     F("id", "float", 0, MAX_ID, "", "robot id"),

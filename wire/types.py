@@ -78,6 +78,7 @@ class Truth(TypedDict):
     det: list[list[int]]
     msgs: list[int]
     wall_s: float
+    user: dict[int, dict[str, float]]
 
 
 class ReadyStatus(TypedDict):

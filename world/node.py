@@ -30,7 +30,7 @@ from typing import Any
 
 from model.spec import RunSpec
 from wire import keys
-from wire.messages import WireError, outbox_rows, truth_message
+from wire.messages import WireError, outbox_rows, truth_message, user_values
 from wire.proc import die_with_parent, stop_event
 from wire.status import decode_status, encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
@@ -212,7 +212,8 @@ class TruthSink:
         self.pub.put(truth_message(
             k, w.t_s, w.poses, alive, outbox_rows(outs), w.inbox_ids,
             [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0,
-            [i for i in w.ids if not w.present[i]]))
+            [i for i in w.ids if not w.present[i]],
+            user_values(outs) if loop.spec.control.user else None))
 
 
 def run(cfg: WorldNodeConfig) -> int:

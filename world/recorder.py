@@ -107,6 +107,8 @@ class TickLog:
             return
         self.prev, self.walls = m, walls
         self.rec.add(frame)
+        if t["user"]:
+            self.rec.user_values(t["tick"], t["user"])
         self.ticks += 1
 
 

@@ -204,6 +204,9 @@ class Recorder:
         self.frames = 0
         self.last_flush = time.monotonic()
         self.compaction: dict[str, Any] | None = None  # what `close` did: chunks, bytes, s
+        # a user controller's numbers (broadcast/NAME, telemetry/NAME) per (robot, name):
+        # steps and values not yet sent (docs/controllers.md)
+        self.user_buf: dict[tuple[int, str], tuple[list[int], list[float]]] = {}
 
     def _static_series(self) -> None:
         rr, log = self.rr, self.rec.log
@@ -287,6 +290,21 @@ class Recorder:
                 time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
             self.flush()
 
+    def user_values(self, step: int, values: dict[int, dict[str, float]]) -> None:
+        """A user controller's numbers at `step` (wire.messages.user_values): each one a
+        per-robot series robots/<i>/<broadcast|telemetry>/<name>, sent with the robots'."""
+        for i, vals in values.items():
+            for name, v in vals.items():
+                steps, vs = self.user_buf.setdefault((i, name), ([], []))
+                steps.append(step)
+                vs.append(v)
+
+    def _send_user(self) -> None:
+        S = self.rr.Scalars.columns
+        for (i, name), (steps, vs) in sorted(self.user_buf.items()):
+            self._cols(f"robots/{i}/{name}", np.array(steps, dtype=np.int64), S(scalars=vs))
+        self.user_buf = {}
+
     def _route(self, frame: TickFrame) -> None:
         """The leader's route, in world coordinates from the leader's first pose."""
         leaders = np.flatnonzero(frame.role == LEADER)
@@ -309,6 +327,7 @@ class Recorder:
                                or now - self.last_robots >= ROBOT_EVERY_S):
             frames = self.robot_buf
             self._send_robots(frames, np.array([f.step for f in frames], dtype=np.int64))
+            self._send_user()
             self.robot_buf, self.last_robots = [], now
         self.rec.flush(timeout_sec=10.0)
         self.last_flush = time.monotonic()
