@@ -247,7 +247,8 @@ class ControllerRobot:
         try:
             self.controller = cls()
             self.controller.reset(setup)
-        except Exception as exc:  # noqa: BLE001 - the user's code: reported at its 1st tick
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - the user's code: reported
+            # at its first tick (Ctrl-C still ends the run)
             self.error = ControllerError(f"reset: {_where(exc, self._src)}", 0)
 
     # the two halves of a step (the PettingZoo environment calls them apart)
@@ -281,7 +282,7 @@ class ControllerRobot:
         obs = self.observe(inbox)
         try:
             action = self.controller.step(obs)
-        except Exception as exc:  # noqa: BLE001 - the user's code, reported in one line
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - the user's code, one line
             raise ControllerError(f"step: {_where(exc, self._src)}", tick) from None
         return self.act(obs, action)
 

@@ -250,3 +250,19 @@ def test_the_recording_shows_a_user_controllers_numbers(tmp_path: Path) -> None:
     poses = np.loadtxt(tmp_path / "simulate" / "poses.csv", delimiter=",", skiprows=1)
     theta3 = poses[poses[:, 1] == 3][:, 4]  # the compass heading it broadcast, 4 decimals
     assert np.allclose(vs.ravel(), theta3[:40], atol=1e-4)
+
+
+def test_a_controller_that_exits_is_a_controller_error() -> None:
+    class Quits:
+        formation = False
+
+        def reset(self, setup: Setup) -> None:
+            pass
+
+        def step(self, obs: Observation) -> Action:
+            sys.exit(3)
+
+    r = ControllerRobot(Quits, Setup(0, 1, np.random.default_rng(0)))
+    with pytest.raises(ControllerError, match=r"test_controllers.py:\d+: SystemExit: 3") as e:
+        r.step(_inbox(2, [], []))
+    assert e.value.tick == 2
