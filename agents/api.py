@@ -255,12 +255,11 @@ class ControllerRobot:
     def observe(self, inbox: dict[str, Any]) -> Observation:
         """The inbox as an Observation (and the inbox's broadcasts as the senders sent them)."""
         bcs = inbox["bc"]
-        heard = {int(j): bc for j, bc in bcs} if self.paper else \
-            {int(j): bc["u"] for j, bc in bcs}
+        heard = dict(bcs) if self.paper else {j: bc["u"] for j, bc in bcs}  # [id, bc] pairs
+        # the decoded inbox's entries are already [int, float, float] (wire.messages)
         return Observation(self.id, int(inbox["tick"]), float(inbox["t"]), self.setup.dt_s,
                            float(inbox["heading"]), self._odo,
-                           tuple(Detection(int(j), float(r), float(b))
-                                 for j, r, b in inbox["det"]), heard)
+                           tuple(map(_detection, inbox["det"])), heard)
 
     def act(self, obs: Observation, action: Any) -> dict[str, Any]:
         """The outbox of `action` at obs.tick; raises ControllerError on a bad action."""
@@ -330,6 +329,9 @@ class ControllerRobot:
         th = math.remainder(o.theta_rad + w * dt, 2.0 * math.pi)
         self._odo = Odometry(v, w, o.x_m + v * math.cos(o.theta_rad) * dt,
                              o.y_m + v * math.sin(o.theta_rad) * dt, th)
+
+
+_detection = Detection._make
 
 
 def _real(x: Any) -> bool:

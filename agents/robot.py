@@ -560,9 +560,8 @@ class PaperController:
                            rng=setup.rng)
 
     def step(self, obs: Observation) -> Action:
-        out = self.robot.step({
-            "tick": obs.tick, "heading": obs.heading_rad,
-            "det": [[d.id, d.range_m, d.bearing_rad] for d in obs.detections],
-            "bc": list(obs.heard.items())})
+        out = self.robot.step({  # Robot reads det as (j, r, b) and bc as (j, bc) pairs
+            "tick": obs.tick, "heading": obs.heading_rad, "det": obs.detections,
+            "bc": obs.heard.items()})
         v, w = out["cmd"]
         return Action(v, w, out["bc"], out["tel"])

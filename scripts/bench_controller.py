@@ -24,7 +24,7 @@ from model.spec import spec_for
 from wire.messages import decode_inbox, decode_outbox, encode, outbox_message
 from world.lockstep import LEADER_ID, TickLoop
 
-N, STEPS, SEED, REPEATS = 21, 300, 3, 7
+N, STEPS, SEED, REPEATS = 21, 300, 3, 11
 
 
 class BareRobots(RobotObjects):
