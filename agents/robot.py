@@ -252,7 +252,7 @@ class Robot:
         seen = self._seen_held(inbox)
         tick = int(inbox["tick"])
         self.events = []
-        self.goal_bearing: float | None = None  # where this tick's command heads (own frame)
+        self.goal_bearing = None  # where this tick's command heads (own frame)
         if self.cfg.behaviour == "formation":
             if self.formed:
                 self.formed_tick = tick
