@@ -65,8 +65,13 @@ def parse(argv: list[str] | None) -> NodeConfig:
 def run(cfg: NodeConfig) -> int:
     import zenoh
 
-    from wire.zsession import client_config, open_session
+    from wire.zsession import client_config, lean_runtime, open_session
 
+    lean_runtime()
+    try:  # before Zenoh starts its threads: they inherit the policy
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     robot = Robot(cfg.robot_id, robot_config(cfg.spec), cfg.spec.seed, leader=cfg.leader)
@@ -77,8 +82,10 @@ def run(cfg: NodeConfig) -> int:
     pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
                                     congestion_control=zenoh.CongestionControl.BLOCK,
                                     express=False)  # batching is faster (docs/performance.md)
-    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id),
-                                     lambda s: inbox_q.put(s.payload.to_bytes()))
+    # the callback runs on Zenoh's receive thread itself (indirect=False: no Python thread
+    # between), and only queues the bytes: it never blocks, so it cannot starve that thread
+    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id), zenoh.handlers.Callback(
+        lambda s: inbox_q.put(s.payload.to_bytes()), indirect=False))
 
     def on_status(sample: zenoh.Sample) -> None:
         try:

@@ -62,3 +62,23 @@ def test_grid_sensing_equals_all_pairs(n: int, seed: int) -> None:
         fast = detections(poses, list(range(n)), cfg, np.random.default_rng(7), present)
         ref = detections_all_pairs(poses, list(range(n)), cfg, np.random.default_rng(7), present)
         assert fast == ref
+
+
+@pytest.mark.parametrize("n", [2, 47, 48, 101, 201])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_grid_min_separation_equals_all_pairs(n: int, seed: int) -> None:
+    """The grid's minimum separation is the all-pairs one bit for bit: placed swarms,
+    scattered ones, absent bodies, and a sparse swarm whose closest pair is out of range."""
+    from world.sensing import min_separation_all_pairs
+
+    r = np.random.default_rng(seed)
+    poses = place(n, r, None, 10.0) if seed % 2 else np.column_stack(
+        [r.uniform(-30, 30, (n, 2)), r.uniform(-4, 4, n)])
+    present = r.random(n) > 0.2 if seed < 2 else None
+    sparse = poses.copy()
+    sparse[:, :2] *= 50.0
+    line = np.column_stack([20.0 * np.arange(n) + r.uniform(0, 1, n), np.zeros(n),
+                            np.zeros(n)])  # every pair beyond the sensor range: the fallback
+    for p in (poses, sparse, line):
+        assert min_separation(p, present) == min_separation_all_pairs(p, present)
+    assert min_separation(line) == min_separation_all_pairs(line) > 10.0

@@ -160,6 +160,20 @@ def load_spec(p: Any, path: Path) -> Any:
         p.error(str(exc))
 
 
+ONE_THREAD_RUNTIME = ("(rx: (handover: app), tx: (handover: app), net: (handover: app), "
+                      "acc: (handover: app))")
+"""Zenoh's runtimes (receive, transmit, network, accept) all on its one `app` worker thread:
+by default a process runs five tokio threads (rx has two), and a message in and one out
+wake three of them. A robot gets one inbox and sends one outbox per tick, so the extra
+threads buy it no parallelism, only wake-ups (docs/performance.md)."""
+
+
+def lean_runtime() -> None:
+    """Use ONE_THREAD_RUNTIME in this process unless ZENOH_RUNTIME says otherwise. Call it
+    before the first session opens (Zenoh reads the variable once, at its first use)."""
+    os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
+
+
 def open_session(cfg: Any) -> Any:
     import zenoh
 

@@ -233,18 +233,39 @@ class TickLoop:
     def step(self, k: int, ex: Exchange, sink: TickSink | None = None) -> float:
         """Tick k: faults, inboxes, exchange, scoring, recording, integration. Returns the
         swarm-mean true error (NaN while a follower tracks nobody)."""
-        for ev in self.runner.begin_tick(k):
-            ex.on_fault(k, ev)
-        alive = sorted(set(self.runner.stepped) & ex.live())
-        outs = ex.exchange(k, self.world.inbox_bytes(alive))
+        alive, outs = self._exchange(k, ex)
         w = self.world
-        err = self.log.record(k, w.poses, outs, w.present)
-        if self.plan:
-            self.trace.record(w.poses, outs, self.runner.groups_at(k), self.log.last_sep)
+        err = self._score(k, w.poses, w.present, outs)
         if sink is not None:
             sink.tick(self, k, alive, outs)
         w.apply(outs)
         self.done, self.last_error = k + 1, err
+        return err
+
+    def step_deferred(self, k: int, ex: Exchange) -> Scoring:
+        """`step` without the scoring: faults, inboxes, exchange, integration; the scoring of
+        tick k (RunLog, leader trace; the sink is the caller's) comes back as a `Scoring` of
+        a snapshot of the tick, to run later. The world process runs it once it published
+        tick k + 1's inboxes, while the robots compute, instead of between the tick's
+        deadline and the next inboxes. Same numbers as `step`: the same inputs, scored in
+        the same order."""
+        alive, outs = self._exchange(k, ex)
+        w = self.world
+        snap = Scoring(self, k, w.t_s, w.poses, w.present.copy(), w.inbox_ids, alive, outs)
+        w.apply(outs)  # a new poses array: the snapshot's stays tick k's
+        self.done = k + 1
+        return snap
+
+    def _exchange(self, k: int, ex: Exchange) -> tuple[list[int], dict[int, Outbox]]:
+        for ev in self.runner.begin_tick(k):
+            ex.on_fault(k, ev)
+        alive = sorted(set(self.runner.stepped) & ex.live())
+        return alive, ex.exchange(k, self.world.inbox_bytes(alive))
+
+    def _score(self, k: int, poses: Any, present: Any, outs: dict[int, Outbox]) -> float:
+        err = self.log.record(k, poses, outs, present)
+        if self.plan:
+            self.trace.record(poses, outs, self.runner.groups_at(k), self.log.last_sep)
         return err
 
     def summary(self, timing: dict[str, float], extra: dict[str, Any] | None = None,
@@ -265,6 +286,27 @@ class TickLoop:
         if self.out is not None:
             write_summary(self.out, summary)
         return summary
+
+
+@dataclass
+class Scoring:
+    """Tick k as it was integrated (poses before the move, bodies present, who heard whom,
+    the outboxes), for `TickLoop.step_deferred`'s scoring after the world moved on."""
+
+    loop: TickLoop
+    k: int
+    t_s: float
+    poses: Any
+    present: Any
+    inbox_ids: list[list[int]]
+    alive: list[int]
+    outs: dict[int, Outbox]
+
+    def __call__(self) -> float:
+        """Score the tick (each Scoring once, in tick order); the swarm-mean true error."""
+        err = self.loop._score(self.k, self.poses, self.present, self.outs)
+        self.loop.last_error = err
+        return err
 
 
 def message_counts(c: Counters, mail: Mailbox) -> dict[str, Any]:

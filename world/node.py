@@ -24,6 +24,7 @@ import json
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from wire.proc import die_with_parent, stop_event
 from wire.status import encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 from world.faults import PROCESS_KINDS, describe_event
-from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, message_counts
+from world.lockstep import Counters, Liveness, Mailbox, Outbox, Scoring, TickLoop, message_counts
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
 STATUS_EVERY_TICKS = 10
@@ -113,6 +114,7 @@ class BusExchange:
         rate = cfg.spec.clock.rate_hz
         self.period = None if rate is None else 1.0 / rate
         self.next_tick = time.monotonic()
+        self.after_publish: Callable[[], None] | None = None  # run after each tick's puts
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {i: session.declare_publisher(keys.robot_in(cfg.run, i),
                                                   congestion_control=block, express=EXPRESS)
@@ -156,6 +158,8 @@ class BusExchange:
         for i, data in inboxes.items():
             self.pubs[i].put(data)
             self.counters.sent += 1
+        if self.after_publish is not None:  # the previous tick's scoring, while robots work
+            self.after_publish()
         alive = set(inboxes)
         if self.period is None:
             self.mail.wait_all(tick, alive, self.liveness,
@@ -188,12 +192,12 @@ class TruthSink:
     def __init__(self, pub: Any, ex: BusExchange) -> None:
         self.pub, self.ex, self.t0 = pub, ex, time.perf_counter()
 
-    def tick(self, loop: TickLoop, k: int, alive: list[int], outs: dict[int, Outbox]) -> None:
-        w, c = loop.world, self.ex.counters
+    def tick(self, s: Scoring) -> None:
+        c = self.ex.counters
         self.pub.put(truth_message(
-            k, w.t_s, w.poses, alive, outbox_rows(outs), w.inbox_ids,
+            s.k, s.t_s, s.poses, s.alive, outbox_rows(s.outs), s.inbox_ids,
             [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0,
-            [i for i in w.ids if not w.present[i]]))
+            [i for i in range(len(s.present)) if not s.present[i]]))
 
 
 def run(cfg: WorldNodeConfig) -> int:
@@ -214,9 +218,9 @@ def run(cfg: WorldNodeConfig) -> int:
 
     ex = BusExchange(cfg, session, loop.world.ids, stop, status)
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
-    subs = [
-        session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
-            str(s.key_expr), s.payload.to_bytes())),
+    subs = [  # outboxes are filed on Zenoh's receive thread (no Python thread between)
+        session.declare_subscriber(keys.all_robot_out(cfg.run), zenoh.handlers.Callback(
+            lambda s: ex.on_outbox(str(s.key_expr), s.payload.to_bytes()), indirect=False)),
         session.liveliness().declare_subscriber(
             keys.all_alive_robots(cfg.run), lambda s: ex.liveness.on_sample(
                 str(s.key_expr), s.kind == zenoh.SampleKind.PUT, ex.tick_now), history=True),
@@ -264,20 +268,36 @@ def _wait_ready(cfg: WorldNodeConfig, ex: BusExchange, recorder_up: threading.Ev
 
 def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink,
           stop: Any, status: Any, ready_s: float) -> int:
-    """The run's ticks on the one loop; then summary.json and the world's "done"."""
+    """The run's ticks on the one loop; then summary.json and the world's "done". Tick k
+    is scored, and its truth published, once tick k + 1's inboxes are out (see
+    `TickLoop.step_deferred`): the robots' window is the period less the integration and
+    the next inboxes only."""
     spec = cfg.spec
     t0 = time.perf_counter()
+    pending: list[Scoring] = []  # the tick integrated last, not scored yet
+
+    def score() -> None:
+        while pending:
+            s = pending.pop()
+            s()
+            sink.tick(s)
+
+    ex.after_publish = score
     for k in range(spec.steps):
         if stop.is_set():
             break
         ex.tick_now = k
-        err = loop.step(k, ex, sink)
+        pending.append(loop.step_deferred(k, ex))
         if k % STATUS_EVERY_TICKS == 0 or k == spec.steps - 1:
+            if k == spec.steps - 1:
+                score()
+            err = loop.last_error  # of the tick scored last: k - 1 (k at the end)
             wall = time.perf_counter() - t0
             status("progress", step=k + 1, steps=spec.steps, sim_time_s=loop.world.t_s,
                    mean_error_m=None if err != err else err,
                    ticks_per_s=(k + 1) / wall if wall > 0 else 0.0,
                    late_ticks=ex.counters.late_ticks)
+    score()  # the last tick integrated, if a stop came first
     wall = time.perf_counter() - t0
     done = loop.done
     with ex.liveness.lock:

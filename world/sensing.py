@@ -170,7 +170,22 @@ def detections_all_pairs(
 
 
 def min_separation(poses: np.ndarray, present: np.ndarray | None = None) -> float:
-    """Smallest distance between two (present) robots; inf for fewer than two."""
+    """Smallest distance between two (present) robots; inf for fewer than two. From
+    GRID_MIN_ROBOTS on, the pairs come from the sensing grid (`candidate_pairs`): it holds
+    every pair within SENSOR_RANGE_M, so a minimum within that range is the minimum over all
+    pairs, computed with the same arithmetic (`min_separation_all_pairs` otherwise)."""
+    p = poses if present is None else poses[present]
+    if len(p) >= GRID_MIN_ROBOTS and np.isfinite(p[:, :2]).all():
+        rows, cols = candidate_pairs(p, SENSOR_RANGE_M)
+        if rows.size:
+            d = float(np.hypot(p[cols, 0] - p[rows, 0], p[cols, 1] - p[rows, 1]).min())
+            if d <= SENSOR_RANGE_M:
+                return d
+    return min_separation_all_pairs(p)
+
+
+def min_separation_all_pairs(poses: np.ndarray, present: np.ndarray | None = None) -> float:
+    """The reference `min_separation`: all N x N pairs."""
     p = poses if present is None else poses[present]
     if len(p) < 2:
         return math.inf
