@@ -30,9 +30,12 @@ ROOT = Path(__file__).resolve().parent.parent
 CEILING = Path("/work/shared/tools/zenoh_ceiling.py")
 N_LOCKSTEP = 21
 TICKS = 600
+CEILING_TICKS = 3000  # long enough for a steady state of a few seconds to sample
 REPS = 3
 RT_TICKS = 600
+CEILING_TICKS = 3000  # long enough for a steady state of a few seconds to sample
 HZ = os.sysconf("SC_CLK_TCK")
+LOAD: list[float] = []  # 1-min load averages, sampled after every run
 
 
 def pss_kb(pid: int) -> int | None:
@@ -153,6 +156,7 @@ def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False
         _, err = p.communicate(timeout=900)
         if sample:
             sampler.join()
+        LOAD.append(os.getloadavg()[0])
         if p.returncode != 0:
             raise RuntimeError(f"{cmd} --n {n} failed ({p.returncode}): {err[-500:]}")
         s: dict[str, Any] = json.loads((Path(tmp) / "summary.json").read_text())
@@ -188,11 +192,56 @@ def message_sizes(n: int, ticks: int = 200) -> tuple[int, int]:
     return round(statistics.mean(sizes_in)), round(statistics.mean(sizes_out))
 
 
-def ceiling(path: Path, n: int, ticks: int, size_in: int, size_out: int) -> float:
-    out = subprocess.run([sys.executable, str(path), str(n), str(ticks), str(size_in),
-                          str(size_out)], capture_output=True, text=True, timeout=300,
-                         check=True).stdout
-    return float(out.split("ticks_per_s")[1].split()[0])
+def ceiling(path: Path, n: int, ticks: int, size_in: int, size_out: int
+            ) -> tuple[float, float]:
+    """(ticks/s, ms of CPU per tick of all its processes over the steady state) of the bare
+    ceiling."""
+    p = subprocess.Popen([sys.executable, str(path), str(n), str(ticks), str(size_in),
+                          str(size_out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    sampler = TreeCpu(p, n + 1)
+    sampler.start()
+    out, err = p.communicate(timeout=300)
+    sampler.join()
+    if p.returncode != 0:
+        raise RuntimeError(f"the ceiling failed ({p.returncode}): {err[-500:]}")
+    tps = float(out.split("ticks_per_s")[1].split()[0])
+    return tps, 1e3 * sampler.cores() / tps if sampler.cores() else float("nan")
+
+
+class TreeCpu(threading.Thread):
+    """CPU of a process tree over its steady state: from once it has `procs` processes
+    that stood still for SETTLE_S to the last sample before it ends."""
+
+    PERIOD, SETTLE_S = 0.2, 1.0
+
+    def __init__(self, proc: subprocess.Popen, procs: int) -> None:  # type: ignore[type-arg]
+        super().__init__(daemon=True)
+        self.proc, self.procs = proc, procs
+        self.first: tuple[float, dict[int, int]] | None = None
+        self.last: tuple[float, dict[int, int]] | None = None
+
+    def run(self) -> None:
+        prev: set[int] = set()
+        changed = time.monotonic()
+        while self.proc.poll() is None:
+            now, tree = time.monotonic(), descendants(self.proc.pid)
+            if set(tree) != prev:
+                prev, changed = set(tree), now
+                if self.first is not None:  # a process ended: the steady state is over
+                    break
+            if self.first is None and len(tree) >= self.procs and now - changed > self.SETTLE_S:
+                self.first = (now, tree)
+            elif self.first is not None:
+                self.last = (now, tree)
+            time.sleep(self.PERIOD)
+
+    def cores(self) -> float:
+        """Mean cores busy over the steady state (0.0: none seen)."""
+        if self.first is None or self.last is None or self.last[0] <= self.first[0]:
+            return 0.0
+        (t0, a), (t1, b) = self.first, self.last
+        return sum(v - a[p] for p, v in b.items() if p in a) / HZ / (t1 - t0)
 
 
 def machine() -> str:
@@ -217,13 +266,14 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
     print(f"N={N_LOCKSTEP}: mean inbox {size_in} B, outbox {size_out} B", flush=True)
     runs = []
     for r in range(reps):  # interleaved: one of each per round
-        ceil = ceiling(ceiling_path, N_LOCKSTEP, TICKS, size_in, size_out)
+        ceil, ceil_cpu = ceiling(ceiling_path, N_LOCKSTEP, CEILING_TICKS, size_in, size_out)
         sp = launch("spawn", N_LOCKSTEP, TICKS, [], sample=True)
         sim = launch("simulate", N_LOCKSTEP, TICKS, [])
         tps, stps = sp["timing"]["steps_per_s"], sim["timing"]["steps_per_s"]
         split = sp["cpu_split"]
         win = split.pop("_window_s", 0.0)
-        runs.append({"ceiling": ceil, "spawn": tps, "simulate": stps, "ratio": tps / stps,
+        runs.append({"ceiling": ceil, "ceiling_cpu_ms": ceil_cpu, "spawn": tps,
+                     "simulate": stps, "ratio": tps / stps,
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}, "cpu_ms_per_tick": {k: 1e3 * v / win / tps
                                                   for k, v in split.items()} if win else {}})
@@ -262,10 +312,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs")
     a = ap.parse_args(argv)
     t0 = time.monotonic()
+    LOAD.append(os.getloadavg()[0])
     ls = lockstep(a.ceiling, a.reps)
     rt = realtime([int(x) for x in a.rt_sizes.split(",")])
     write(a.out, ls, rt, time.monotonic() - t0)
     return 0
+
+
+def bound_lines(ls: dict[str, Any]) -> list[str]:
+    """The arithmetic of 'lockstep at 1.2 x simulate on 2 cores', from this run's medians."""
+    runs, cores = ls["runs"], os.cpu_count() or 1
+    sim_ms = statistics.median(1e3 / r["simulate"] for r in runs)
+    ceil_ms = statistics.median(r["ceiling_cpu_ms"] for r in runs)
+    spawn_ms = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs
+                                 if r["cpu_ms_per_tick"])
+    best = cores * 1e3 / (sim_ms + ceil_ms)  # every core busy, nothing but logic + transport
+    return [
+        f"Can lockstep reach 1.2 x simulate with one process per robot on {cores} cores? "
+        f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic, and the "
+        f"codecs). A spawn tick costs at least that plus what the bare exchange of the same "
+        f"messages costs, {ceil_ms:.2f} ms of CPU per tick in the ceiling (its world is the "
+        "router, so one hop fewer than spawn, and its robots neither decode nor compute). "
+        f"With all {cores} cores busy all the time, that bounds spawn at "
+        f"{cores} x 1000 / ({sim_ms:.2f} + {ceil_ms:.2f}) = {best:.0f} ticks/s, "
+        f"{best * sim_ms / 1e3:.2f} x simulate: "
+        + ("under 1.2 x, so 1.2 x is out of reach for any code that keeps the transport "
+           "as it is." if best * sim_ms / 1e3 < 1.2 else "above 1.2 x, in principle.")
+        + f" spawn itself measured {spawn_ms:.2f} ms of CPU per tick in all (the table "
+        f"above), so even packed perfectly onto the cores it could not beat "
+        f"{cores * 1e3 / spawn_ms:.0f} ticks/s ({cores * 1e3 / spawn_ms * sim_ms / 1e3:.2f}"
+        " x simulate)."]
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
@@ -282,19 +358,24 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
         f"Generated by `python scripts/bench.py` in {wall_s / 60:.0f} min; every figure below "
         "comes from that one run. The machine is shared: compare figures within a round, "
         "not across runs.", "",
+        f"Load average (1 min) during the run: {min(LOAD):.1f} to {max(LOAD):.1f} on "
+        f"{os.cpu_count()} cores" + (" - the machine was loaded by other work meanwhile, "
+                                     "which slows every figure below and real time most: "
+                                     "compare only ratios within this run." if max(LOAD)
+                                     > (os.cpu_count() or 1) else "."), "",
         f"## Lockstep at N = {ls['n']} ({ls['ticks']} ticks, no recording)", "",
         f"{len(runs)} rounds, interleaved; each round runs the bare ceiling, `launcher spawn` "
         "and `launcher simulate` once. The bare ceiling is a world (router) and N client "
         "processes exchanging one message each way per tick with no work "
         f"(/work/shared/tools/zenoh_ceiling.py), at this run's mean sizes: inbox "
         f"{ls['inbox_bytes']} B, outbox {ls['outbox_bytes']} B.", "",
-        "| round | bare ceiling ticks/s | spawn lockstep ticks/s | simulate steps/s | "
-        "spawn / simulate |",
-        "|---|---|---|---|---|",
+        "| round | bare ceiling ticks/s | its CPU ms per tick | spawn lockstep ticks/s | "
+        "simulate steps/s | spawn / simulate |",
+        "|---|---|---|---|---|---|",
     ]
     for i, r in enumerate(runs, 1):
-        lines.append(f"| {i} | {r['ceiling']:.0f} | {r['spawn']:.0f} | {r['simulate']:.0f} | "
-                     f"{r['ratio']:.2f} |")
+        lines.append(f"| {i} | {r['ceiling']:.0f} | {r['ceiling_cpu_ms']:.2f} | "
+                     f"{r['spawn']:.0f} | {r['simulate']:.0f} | {r['ratio']:.2f} |")
     lines += ["", f"Median (range): spawn / simulate {_span([r['ratio'] for r in runs], '{:.2f}')}"
               f"; spawn / bare ceiling "
               f"{_span([r['spawn'] / r['ceiling'] for r in runs], '{:.2f}')}.", "",
@@ -305,6 +386,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
         cells = [f"{r['cpu_core_pct'].get(k, 0):.0f} % / {r['cpu_ms_per_tick'].get(k, 0):.2f}"
                  for k in roles]
         lines.append(f"| {i} | " + " | ".join(cells) + " |")
+    lines += ["", *bound_lines(ls)]
     lines += ["", "## Real time (`--rate 10`, no recording)", "",
               f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
               "one integrated while some live robot's outbox was missing).", "",
@@ -324,18 +406,24 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "- PSS is sampled 3 s into each run's steady state. Robots are forked from a fork "
               "server (`agents.zygote`) that has imported numpy and the robot code but not "
               "zenoh, so those pages are shared.",
-              "- A robot's Zenoh callback only queues its inbox; the robot's main thread "
-              "decodes, steps and publishes (a blocking put inside a Zenoh callback can starve "
-              "the receive thread). Answering on the callback thread measured ~18 % less robot "
-              "CPU per tick, and was reverted for that risk.",
-              "- Where spawn's time goes at N = 21: robot processes spend ~0.5 ms of CPU per "
-              "robot per tick against ~0.25 ms for the same robot step in simulate (the rest is "
-              "Zenoh's threads, the queue hand-off and decoding); 2 cores at 1.2 x simulate "
-              "would allow ~8 ms of CPU per tick in all, spawn uses ~14-16 ms. Closing that "
-              "needs fewer processes per robot (several robots per process) or a leaner "
-              "transport runtime; not done.",
-              "- The world's sensing takes candidate pairs from a grid of sensor-range cells "
-              "from 48 robots on (bit-identical to all pairs, tests/test_sensing.py); "
+              "- A robot's Zenoh callback runs on Zenoh's own receive thread (`indirect=False`)"
+              " and only queues the inbox bytes (it never blocks, so it cannot starve that "
+              "thread); the robot's main thread decodes, steps and publishes. Zenoh's runtimes "
+              "run on one thread per robot process (wire.zsession.ONE_THREAD_RUNTIME) instead of"
+              " five, and robots run under SCHED_BATCH, so a robot woken by its inbox does not "
+              "preempt the world while it is still publishing the other inboxes.",
+              "- The world scores tick k (RunLog, leader trace, the truth message) after it "
+              "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
+              "real time is the period less the integration and the next inboxes only.",
+              "- The lockstep bound above: spawn pays, on top of the logic and codecs that "
+              "simulate pays too, for the transport at both ends of every message and the "
+              "router between; 2 cores at 1.2 x simulate leave 2 / 1.2 - 1 = 0.67 simulate "
+              "steps of CPU per tick for all of that, to set against the bare exchange's cost. "
+              "Several robots per process would amortise it, but every robot is its own OS "
+              "process with its own Zenoh session by design, so that is not built.",
+              "- The world's sensing and its minimum separation take candidate pairs from a "
+              "grid of sensor-range cells from 48 robots on (bit-identical to all pairs, "
+              "tests/test_sensing.py); "
               "messages are encoded with one msgpack Packer per thread (`msgpack.packb` "
               "builds one per call).",
               "- Publishers do not use Zenoh's `express` flag: with it each put cost ~100 us "

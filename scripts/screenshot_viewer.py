@@ -6,7 +6,8 @@ page every POLL_S seconds (Chrome DevTools protocol, a minimal websocket client)
 once the top bar no longer shows the viewer's latency figure (shown while data streams in)
 and the picture below it has not changed for STABLE_S seconds: while data arrives, the
 time cursor (which follows the latest data), the plots and the map move, and a pause in
-the stream alone is not taken for the end. Prints the load time (navigation to the
+the stream alone is not taken for the end, nor is the viewer's welcome page (no recording
+shown), which holds still too. Prints the load time (navigation to the
 first still capture) and saves the last capture. Needs `chromium` (Debian: apt-get install
 chromium) and Pillow (to crop and scale).
 
@@ -161,6 +162,20 @@ def streaming(png: bytes) -> bool:
     return bool(hi - lo > 60)
 
 
+TIME_BAR_PX = (6, 34)  # from the bottom: the time panel's bar (play buttons, time slider)
+
+
+def recording_shown(png: bytes) -> bool:
+    """Whether the viewer shows a recording (its time bar, with the dark time slider, at
+    the bottom) rather than its welcome page, which holds still too (a recording that
+    failed to load, or is not there yet)."""
+    from PIL import Image
+
+    im = Image.open(BytesIO(png)).convert("L")
+    bar = im.crop((0, im.height - TIME_BAR_PX[1], im.width, im.height - TIME_BAR_PX[0]))
+    return sum(bar.histogram()[:100]) > 500  # pixels darker than 100 of 255
+
+
 def wait_loaded(ws: WebSocket, t0: float, timeout_s: float) -> tuple[bytes, float | None]:
     """(the last capture, seconds from navigation to the first capture of the still run);
     None if the picture never held still within the timeout."""
@@ -169,7 +184,7 @@ def wait_loaded(ws: WebSocket, t0: float, timeout_s: float) -> tuple[bytes, floa
         t = time.monotonic()
         png = base64.b64decode(ws.call("Page.captureScreenshot", format="png")["data"])
         key = still(png)
-        if streaming(png):
+        if streaming(png) or not recording_shown(png):
             last, since = b"", None
         elif key != last:
             last, since = key, t
@@ -196,13 +211,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="seconds to wait for the viewer to hold the whole recording")
     ap.add_argument("--size", default="1600,1000")
     ap.add_argument("--width", type=int, default=None, help="scale the PNG to this width")
+    ap.add_argument("--blueprint", type=Path, default=None,
+                    help="a layout to open with it (.rbl, scripts/focus_robot.py)")
     a = ap.parse_args(argv)
     chrome = shutil.which("chromium") or shutil.which("chromium-browser")
     if chrome is None:
         raise SystemExit("screenshot_viewer: chromium is not installed")
     web, grpc, cdp = free_port(), free_port(), free_port()
+    files = [str(a.rrd), *([str(a.blueprint)] if a.blueprint else [])]
     viewer = subprocess.Popen(["rerun", "--web-viewer", "--web-viewer-port", str(web),
-                               "--port", str(grpc), str(a.rrd)], stdout=subprocess.DEVNULL,
+                               "--port", str(grpc), *files], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, env={**os.environ, "BROWSER": "true"},
                               start_new_session=True)  # `rerun` may be a wrapper: end its group
     with tempfile.TemporaryDirectory() as profile:

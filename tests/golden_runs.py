@@ -49,7 +49,7 @@ NOISE_TOML = '[[fault]]\nkind = "noise"\nstep = 0\nrange_m = 0.01\nbearing_rad =
 
 # run-dependent, not results: wall clock, pids, start-up time, the command line
 VOLATILE = {"timing", "launcher_wall_s", "startup_s", "processes", "wall_s", "ready_s",
-            "liveliness_events", "command_line", "spec"}
+            "liveliness_events", "command_line", "spec", "timeline"}
 
 
 NESTED_VOLATILE = {"pid", "wall_s"}  # inside fault actions: which process, when on the clock

@@ -171,3 +171,33 @@ def test_a_summary_of_an_unfinished_run_says_so() -> None:
         loop.step(k, Recorded())
     s = loop.summary({"steps_per_s": 0.0})
     assert s["steps"] == 4 and s["interrupted"] is True
+
+
+def test_deferred_scoring_gives_the_same_run(tmp_path: Any) -> None:
+    """step_deferred + its Scoring run one tick later (as the world process does) write the
+    same CSVs and summary as step, under faults that take bodies out mid-run."""
+    from launcher.engine import RobotObjects
+
+    plan = FaultPlan((Crash(20, (3,), remove=True), Pause(30, (4,), until=40)))
+    spec = spec_for(7, 60, 2, faults=plan)
+    outs = {}
+    for mode in ("step", "deferred"):
+        out = tmp_path / mode
+        loop = TickLoop(spec, out, "inprocess")
+        robots = RobotObjects(spec, loop.world.ids, None)
+        pending = None
+        for k in range(spec.steps):
+            if mode == "step":
+                loop.step(k, robots)
+                continue
+            snap = loop.step_deferred(k, robots)
+            if pending is not None:
+                pending()
+            pending = snap
+        if pending is not None:
+            pending()
+        s = loop.summary({"steps_per_s": 0.0, "wall_s": 0.0})
+        outs[mode] = (s, {f: (out / f).read_bytes() for f in ("swarm.csv", "robots.csv",
+                                                             "poses.csv")})
+    assert outs["step"] == outs["deferred"]
+    assert outs["step"][0]["steps"] == 60

@@ -107,6 +107,7 @@ class Mailbox:
         self.opened = -1  # last tick whose inboxes went out: no honest outbox is ahead of it
         self.c = counters
         self.conflicts: dict[int, int] = {}  # robot id -> duplicate outboxes on its key
+        self.last_in: dict[int, float] = {}  # tick -> clock when its latest outbox was filed
 
     def on_sample(self, key: str, data: bytes) -> str | None:
         """File one received sample. Returns a line to log for the first refusal of each
@@ -140,6 +141,7 @@ class Mailbox:
                 return
             else:
                 self.by_tick[out["tick"]][out["id"]] = out
+                self.last_in[out["tick"]] = self.clock()
             prev = self.latest.get(out["id"])
             if prev is None or prev["tick"] < out["tick"]:
                 self.latest[out["id"]] = out
@@ -178,6 +180,12 @@ class Mailbox:
             for t in [t for t in self.by_tick if t <= tick]:
                 del self.by_tick[t]
             return outs
+
+    def last_answer(self, tick: int) -> float | None:
+        """When the last outbox of `tick` filed before its integration came in (None: none
+        did); forgets the tick."""
+        with self.cond:
+            return self.last_in.pop(tick, None)
 
 
 class Liveness:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
@@ -115,6 +116,7 @@ class BusExchange:
         self.period = None if rate is None else 1.0 / rate
         self.next_tick = time.monotonic()
         self.after_publish: Callable[[], None] | None = None  # run after each tick's puts
+        self.timeline = Timeline()
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {i: session.declare_publisher(keys.robot_in(cfg.run, i),
                                                   congestion_control=block, express=EXPRESS)
@@ -154,10 +156,12 @@ class BusExchange:
             time.sleep(0.005)
 
     def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Outbox]:
+        t_open = time.monotonic()
         self.mail.open(tick)
         for i, data in inboxes.items():
             self.pubs[i].put(data)
             self.counters.sent += 1
+        t_sent = time.monotonic()
         if self.after_publish is not None:  # the previous tick's scoring, while robots work
             self.after_publish()
         alive = set(inboxes)
@@ -172,9 +176,11 @@ class BusExchange:
             self.next_tick = max(self.next_tick + self.period,
                                  now + MIN_ANSWER_PERIODS * self.period)
             time.sleep(max(0.0, self.next_tick - now))
+        t_take = time.monotonic()
         outs = self.mail.take(tick, realtime=self.period is not None,
                               alive=alive & self.liveness())
         self.counters.tally(tick, alive, outs)
+        self.timeline.add(t_open, t_sent, self.mail.last_answer(tick), t_take)
         return outs
 
     def undeclare(self) -> None:
@@ -186,18 +192,51 @@ class BusExchange:
                 pass
 
 
+class Timeline:
+    """Where each tick's time went, on the world's clock: the gap from the previous tick's
+    integration to this one's first inbox (integration, faults, sensing, encoding), the
+    puts of the inboxes, the last outbox filed in time, and the window the robots had (first
+    inbox to integration). summary.json `timeline`: p50 / p90 / max of each, in ms."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, float, float, float]] = []
+        self.prev_take: float | None = None
+
+    def add(self, t_open: float, t_sent: float, t_last: float | None, t_take: float) -> None:
+        gap = math.nan if self.prev_take is None else t_open - self.prev_take
+        last = math.nan if t_last is None else t_last - t_open
+        self.rows.append((gap, t_sent - t_open, last, t_take - t_open))
+        self.prev_take = t_take
+
+    def summary(self) -> dict[str, dict[str, float | None]]:
+        out: dict[str, dict[str, float | None]] = {}
+        for j, name in enumerate(("gap_ms", "publish_ms", "last_answer_ms", "window_ms")):
+            xs = sorted(1e3 * r[j] for r in self.rows if r[j] == r[j])
+            out[name] = {"p50": _q(xs, 0.5), "p90": _q(xs, 0.9),
+                         "max": xs[-1] if xs else None}
+        return out
+
+
+def _q(xs: list[float], p: float) -> float | None:
+    return xs[min(len(xs) - 1, int(p * len(xs)))] if xs else None
+
+
 class TruthSink:
     """A tick's ground truth on world/tick, for the recorder and observers."""
 
     def __init__(self, pub: Any, ex: BusExchange) -> None:
         self.pub, self.ex, self.t0 = pub, ex, time.perf_counter()
 
-    def tick(self, s: Scoring) -> None:
+    def counts(self) -> tuple[list[int], float]:
+        """The message counters and seconds since the first tick, as of now."""
         c = self.ex.counters
+        return [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0
+
+    def tick(self, s: Scoring, counts: tuple[list[int], float]) -> None:
+        """Tick s.k's truth, with the `counts` taken when it was integrated."""
         self.pub.put(truth_message(
-            s.k, s.t_s, s.poses, s.alive, outbox_rows(s.outs), s.inbox_ids,
-            [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0,
-            [i for i in range(len(s.present)) if not s.present[i]]))
+            s.k, s.t_s, s.poses, s.alive, outbox_rows(s.outs), s.inbox_ids, counts[0],
+            counts[1], [i for i in range(len(s.present)) if not s.present[i]]))
 
 
 def run(cfg: WorldNodeConfig) -> int:
@@ -218,9 +257,9 @@ def run(cfg: WorldNodeConfig) -> int:
 
     ex = BusExchange(cfg, session, loop.world.ids, stop, status)
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
-    subs = [  # outboxes are filed on Zenoh's receive thread (no Python thread between)
-        session.declare_subscriber(keys.all_robot_out(cfg.run), zenoh.handlers.Callback(
-            lambda s: ex.on_outbox(str(s.key_expr), s.payload.to_bytes()), indirect=False)),
+    subs = [  # not on the receive thread (indirect=False): its GIL waits cost the world more
+        session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
+            str(s.key_expr), s.payload.to_bytes())),
         session.liveliness().declare_subscriber(
             keys.all_alive_robots(cfg.run), lambda s: ex.liveness.on_sample(
                 str(s.key_expr), s.kind == zenoh.SampleKind.PUT, ex.tick_now), history=True),
@@ -274,20 +313,20 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
     the next inboxes only."""
     spec = cfg.spec
     t0 = time.perf_counter()
-    pending: list[Scoring] = []  # the tick integrated last, not scored yet
+    pending: list[tuple[Scoring, tuple[list[int], float]]] = []  # integrated, not scored
 
     def score() -> None:
         while pending:
-            s = pending.pop()
+            s, counts = pending.pop()
             s()
-            sink.tick(s)
+            sink.tick(s, counts)
 
     ex.after_publish = score
     for k in range(spec.steps):
         if stop.is_set():
             break
         ex.tick_now = k
-        pending.append(loop.step_deferred(k, ex))
+        pending.append((loop.step_deferred(k, ex), sink.counts()))
         if k % STATUS_EVERY_TICKS == 0 or k == spec.steps - 1:
             if k == spec.steps - 1:
                 score()
@@ -304,7 +343,8 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
         lv = list(ex.liveness.events)
     loop.summary({"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
                   "ready_s": ready_s},
-                 {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv})
+                 {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv,
+                  "timeline": ex.timeline.summary()})
     status("done", steps=done, interrupted=done < spec.steps)
     return 0 if done == spec.steps else 130
 
