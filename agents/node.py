@@ -68,10 +68,6 @@ def run(cfg: NodeConfig) -> int:
     from wire.zsession import client_config, lean_runtime, open_session
 
     lean_runtime()
-    try:  # before Zenoh starts its threads: they inherit the policy
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    except (AttributeError, OSError):
-        pass
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     robot = Robot(cfg.robot_id, robot_config(cfg.spec), cfg.spec.seed, leader=cfg.leader)

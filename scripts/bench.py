@@ -294,6 +294,7 @@ def realtime(sizes: list[int]) -> list[dict[str, Any]]:
         rows.append({"n": n, "ticks": s["steps"], "late_ticks": m["late_ticks"],
                      "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
                      "startup_s": s["startup_s"], "pss_kb": s["pss_kb"],
+                     "timeline": s.get("timeline", {}),
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}})
         r = rows[-1]
@@ -393,6 +394,11 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
               "| PSS per robot, mean / max (MB) | CPU % of a core: world, robots, launcher |",
               "|---|---|---|---|---|---|---|---|"]
+    tl_rows = ["", "Where a tick's time went (summary.json `timeline`, the world's clock, ms, "
+               "p50 / p90): the gap from the previous integration to the first inbox, the "
+               "inboxes' puts, the last outbox in time after the first inbox, and the robots' "
+               "window (first inbox to integration).", "",
+               "| N | gap | puts | last answer | window |", "|---|---|---|---|---|"]
     for r in rt:
         p, c = r["pss_kb"], r["cpu_core_pct"]
         pss = f"{statistics.mean(p) / 1024:.1f} / {max(p) / 1024:.1f}" if p else "-"
@@ -400,6 +406,14 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
                      f"{100 * r['late_share']:.1f} % | {r['late_msgs']} | {r['startup_s']:.2f} | "
                      f"{pss} | {c.get('world', 0):.0f}, {c.get('robots', 0):.0f}, "
                      f"{c.get('launcher + router', 0):.0f} |")
+        tl = r.get("timeline", {})
+
+        def pq(name: str, tl: dict[str, Any] = tl) -> str:
+            d = tl.get(name) or {}
+            return " / ".join("-" if d.get(q) is None else f"{d[q]:.1f}" for q in ("p50", "p90"))
+        tl_rows.append(f"| {r['n']} | {pq('gap_ms')} | {pq('publish_ms')} | "
+                       f"{pq('last_answer_ms')} | {pq('window_ms')} |")
+    lines += tl_rows
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
               f"{max(held) if held else 'none'}.", "",
               "## Reading these figures", "",
@@ -410,8 +424,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               " and only queues the inbox bytes (it never blocks, so it cannot starve that "
               "thread); the robot's main thread decodes, steps and publishes. Zenoh's runtimes "
               "run on one thread per robot process (wire.zsession.ONE_THREAD_RUNTIME) instead of"
-              " five, and robots run under SCHED_BATCH, so a robot woken by its inbox does not "
-              "preempt the world while it is still publishing the other inboxes.",
+              " five (fewer wake-ups per message).",
               "- The world scores tick k (RunLog, leader trace, the truth message) after it "
               "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
               "real time is the period less the integration and the next inboxes only.",
