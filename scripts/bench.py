@@ -150,7 +150,7 @@ def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False
                               "--steps", str(steps), "--out", tmp, "--quiet", "--no-record",
                               *extra], cwd=ROOT, stdout=subprocess.DEVNULL,
                              stderr=subprocess.PIPE, text=True)
-        sampler = Sampler(p, n)
+        sampler = Sampler(p, n if cmd == "spawn" else 0)  # simulate: one process
         if sample:
             sampler.start()
         _, err = p.communicate(timeout=900)
@@ -268,12 +268,15 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
     for r in range(reps):  # interleaved: one of each per round
         ceil, ceil_cpu = ceiling(ceiling_path, N_LOCKSTEP, CEILING_TICKS, size_in, size_out)
         sp = launch("spawn", N_LOCKSTEP, TICKS, [], sample=True)
-        sim = launch("simulate", N_LOCKSTEP, TICKS, [])
+        sim = launch("simulate", N_LOCKSTEP, TICKS, [], sample=True)
         tps, stps = sp["timing"]["steps_per_s"], sim["timing"]["steps_per_s"]
+        sim_split = sim["cpu_split"]
+        sim_win = sim_split.pop("_window_s", 0.0)
+        sim_cpu = 1e3 * sum(sim_split.values()) / sim_win / stps if sim_win else float("nan")
         split = sp["cpu_split"]
         win = split.pop("_window_s", 0.0)
         runs.append({"ceiling": ceil, "ceiling_cpu_ms": ceil_cpu, "spawn": tps,
-                     "simulate": stps, "ratio": tps / stps,
+                     "simulate": stps, "simulate_cpu_ms": sim_cpu, "ratio": tps / stps,
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}, "cpu_ms_per_tick": {k: 1e3 * v / win / tps
                                                   for k, v in split.items()} if win else {}})
@@ -323,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
 def bound_lines(ls: dict[str, Any]) -> list[str]:
     """The arithmetic of 'lockstep at 1.2 x simulate on 2 cores', from this run's medians."""
     runs, cores = ls["runs"], os.cpu_count() or 1
-    sim_ms = statistics.median(1e3 / r["simulate"] for r in runs)
+    sim_ms = statistics.median(r["simulate_cpu_ms"] for r in runs)
     ceil_ms = statistics.median(r["ceiling_cpu_ms"] for r in runs)
     spawn_ms = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs
                                  if r["cpu_ms_per_tick"])
@@ -331,9 +334,10 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
     return [
         f"Can lockstep reach 1.2 x simulate with one process per robot on {cores} cores? "
         f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic, and the "
-        f"codecs). A spawn tick costs at least that plus what the bare exchange of the same "
-        f"messages costs, {ceil_ms:.2f} ms of CPU per tick in the ceiling (its world is the "
-        "router, so one hop fewer than spawn, and its robots neither decode nor compute). "
+        f"codecs; its process's CPU over its steady state). A spawn tick costs at least "
+        f"that plus what the bare exchange of the same messages costs, {ceil_ms:.2f} ms "
+        "of CPU per tick in the ceiling (its world is the router, so one hop fewer than "
+        "spawn, and its robots neither decode nor compute). "
         f"With all {cores} cores busy all the time, that bounds spawn at "
         f"{cores} x 1000 / ({sim_ms:.2f} + {ceil_ms:.2f}) = {best:.0f} ticks/s, "
         f"{best * sim_ms / 1e3:.2f} x simulate: "
@@ -342,7 +346,8 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
         + f" spawn itself measured {spawn_ms:.2f} ms of CPU per tick in all (the table "
         f"above), so even packed perfectly onto the cores it could not beat "
         f"{cores * 1e3 / spawn_ms:.0f} ticks/s ({cores * 1e3 / spawn_ms * sim_ms / 1e3:.2f}"
-        " x simulate)."]
+        " x simulate). On a loaded machine the measured ratio flatters spawn: its ~25 "
+        "processes get a larger share of the contended cores than simulate's one."]
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
