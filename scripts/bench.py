@@ -314,7 +314,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reps", type=int, default=REPS)
     ap.add_argument("--ceiling", type=Path, default=CEILING)
     ap.add_argument("--out", type=Path, default=ROOT / "docs")
+    ap.add_argument("--render", action="store_true",
+                    help="only rewrite OUT/performance.md from OUT/performance.json")
     a = ap.parse_args(argv)
+    if a.render:
+        d = json.loads((a.out / "performance.json").read_text())
+        LOAD.extend(d["load"])
+        write(a.out, d["lockstep"], d["realtime"], d["wall_s"])
+        return 0
     t0 = time.monotonic()
     LOAD.append(os.getloadavg()[0])
     ls = lockstep(a.ceiling, a.reps)
@@ -328,26 +335,30 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
     runs, cores = ls["runs"], os.cpu_count() or 1
     sim_ms = statistics.median(r["simulate_cpu_ms"] for r in runs)
     ceil_ms = statistics.median(r["ceiling_cpu_ms"] for r in runs)
+    router_ms = statistics.median(r["cpu_ms_per_tick"].get("launcher + router", 0.0)
+                                  for r in runs if r["cpu_ms_per_tick"])
     spawn_ms = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs
                                  if r["cpu_ms_per_tick"])
-    best = cores * 1e3 / (sim_ms + ceil_ms)  # every core busy, nothing but logic + transport
+    budget = cores * sim_ms / 1.2  # CPU per tick at 1.2 x simulate, every core busy
+    floor = sim_ms + ceil_ms + router_ms
     return [
         f"Can lockstep reach 1.2 x simulate with one process per robot on {cores} cores? "
-        f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic, and the "
-        f"codecs; its process's CPU over its steady state). A spawn tick costs at least "
-        f"that plus what the bare exchange of the same messages costs, {ceil_ms:.2f} ms "
-        "of CPU per tick in the ceiling (its world is the router, so one hop fewer than "
-        "spawn, and its robots neither decode nor compute). "
-        f"With all {cores} cores busy all the time, that bounds spawn at "
-        f"{cores} x 1000 / ({sim_ms:.2f} + {ceil_ms:.2f}) = {best:.0f} ticks/s, "
-        f"{best * sim_ms / 1e3:.2f} x simulate: "
-        + ("under 1.2 x, so 1.2 x is out of reach for any code that keeps the transport "
-           "as it is." if best * sim_ms / 1e3 < 1.2 else "above 1.2 x, in principle.")
-        + f" spawn itself measured {spawn_ms:.2f} ms of CPU per tick in all (the table "
-        f"above), so even packed perfectly onto the cores it could not beat "
-        f"{cores * 1e3 / spawn_ms:.0f} ticks/s ({cores * 1e3 / spawn_ms * sim_ms / 1e3:.2f}"
-        " x simulate). On a loaded machine the measured ratio flatters spawn: its ~25 "
-        "processes get a larger share of the contended cores than simulate's one."]
+        f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic and the "
+        f"codecs: its process's CPU over its steady state). At 1.2 x simulate, with all "
+        f"{cores} cores busy all the time, a spawn tick may cost {cores} x {sim_ms:.2f} / "
+        f"1.2 = {budget:.2f} ms of CPU in all. It costs at least the same logic and codecs, "
+        f"plus the bare exchange of the same messages ({ceil_ms:.2f} ms of CPU per tick in "
+        "the ceiling, whose robots neither decode nor compute and whose world is the "
+        f"router), plus spawn's separate router hop ({router_ms:.2f} ms, launcher + router "
+        f"above): {floor:.2f} ms, "
+        + (f"over the budget: 1.2 x is out of reach with one process and one Zenoh session "
+           f"per robot on {cores} cores, whatever the robot code does"
+           if floor > budget else "under the budget, so 1.2 x is possible in principle")
+        + f". spawn itself measured {spawn_ms:.2f} ms of CPU per tick (the table above): "
+        f"packed perfectly onto the cores that is at most {cores * 1e3 / spawn_ms:.0f} "
+        f"ticks/s, {cores * sim_ms / spawn_ms:.2f} x simulate. On a loaded machine the "
+        "measured ratio flatters spawn: its ~25 processes get a larger share of the "
+        "contended cores than simulate's one."]
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
@@ -448,8 +459,8 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "(no batching).", ""]
     out.mkdir(parents=True, exist_ok=True)
     (out / "performance.md").write_text("\n".join(lines))
-    (out / "performance.json").write_text(json.dumps({"lockstep": ls, "realtime": rt},
-                                                     indent=1))
+    (out / "performance.json").write_text(json.dumps(
+        {"lockstep": ls, "realtime": rt, "wall_s": wall_s, "load": LOAD}, indent=1))
 
 
 if __name__ == "__main__":
