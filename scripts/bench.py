@@ -444,6 +444,16 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "- The world scores tick k (RunLog, leader trace, the truth message) after it "
               "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
               "real time is the period less the integration and the next inboxes only.",
+              "- What makes a tick late (the timeline table): the world's part before any "
+              "robot can start (gap, then the puts, which a robot woken early competes with) "
+              "and the robots' own CPU. A robot spends ~0.5-0.7 ms of CPU per tick in real "
+              "time (more than in lockstep: it sleeps between ticks, so its caches are cold): "
+              "in its main thread ~0.17 ms robot logic, ~0.1 ms decoding and checking the "
+              "inbox, ~0.04 ms the put, ~0.01 ms encoding (thread CPU time per step, N = 51); "
+              "Zenoh's thread ~0.18 ms. N robots need N x that per period on the cores the "
+              "world, the router and any other load leave; when they do not fit, the last "
+              "answers slide past the window. The deadline is the period itself (tick k is "
+              "integrated a period after tick k - 1), so no later deadline is honest at 10 Hz.",
               "- The lockstep bound above: spawn pays, on top of the logic and codecs that "
               "simulate pays too, for the transport at both ends of every message and the "
               "router between; 2 cores at 1.2 x simulate leave 2 / 1.2 - 1 = 0.67 simulate "

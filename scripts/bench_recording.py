@@ -36,27 +36,49 @@ HERE = Path(__file__).parent
 
 
 def spawn(n: int, steps: int, record: bool, out: Path) -> dict[str, Any]:
-    """The summary of one `launcher spawn` run into `out`."""
-    p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
-                        "--steps", str(steps), "--out", str(out), "--quiet",
-                        *([] if record else ["--no-record"])],
-                       capture_output=True, text=True, timeout=1800)
+    """The summary of one `launcher spawn` run into `out`, with "cpu_split": CPU seconds
+    per process role over the steady state (scripts/bench.py's Sampler)."""
+    sys.path.insert(0, str(HERE))
+    from bench import Sampler
+
+    p = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", "--n", str(n),
+                          "--steps", str(steps), "--out", str(out), "--quiet",
+                          *([] if record else ["--no-record"])],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sampler = Sampler(p, n)
+    sampler.start()
+    _, err = p.communicate(timeout=1800)
+    sampler.join()
     if p.returncode not in (0, 1):  # 1: the run ended but the V is not valid, say
-        raise RuntimeError(f"spawn --n {n} failed ({p.returncode}): {p.stderr[-500:]}")
-    return dict(json.loads((out / "summary.json").read_text()))
+        raise RuntimeError(f"spawn --n {n} failed ({p.returncode}): {err[-500:]}")
+    s = dict(json.loads((out / "summary.json").read_text()))
+    s["cpu_split"] = sampler.split()
+    return s
+
+
+def recorder_share(s: dict[str, Any]) -> float | None:
+    """The recorder's share of the run's CPU over the steady state (None: not sampled)."""
+    split = {k: v for k, v in s["cpu_split"].items() if not k.startswith("_")}
+    total = sum(split.values())
+    return split.get("recorder", 0.0) / total if total > 0 else None
 
 
 def overhead(n: int, repeats: int) -> dict[str, Any]:
     steps = STEPS.get(n, 200)
-    off, on = [], []
+    off: list[float] = []
+    on: list[float] = []
+    shares: list[float] = []
     for _ in range(repeats):
         for record, col in ((False, off), (True, on)):
             with tempfile.TemporaryDirectory() as tmp:
-                col.append(spawn(n, steps, record, Path(tmp))["timing"]["steps_per_s"])
-    row = {"n": n, "steps": steps, "off": statistics.median(off), "on": statistics.median(on),
-           "off_all": off, "on_all": on}
-    row["cost"] = 1.0 - row["on"] / row["off"]
-    return row
+                s = spawn(n, steps, record, Path(tmp))
+                col.append(s["timing"]["steps_per_s"])
+                if record and (share := recorder_share(s)) is not None:
+                    shares.append(share)
+    mid_off, mid_on = statistics.median(off), statistics.median(on)
+    return {"n": n, "steps": steps, "off": mid_off, "on": mid_on, "off_all": off,
+            "on_all": on, "cost": 1.0 - mid_on / mid_off,
+            "recorder_cpu_share": statistics.median(shares) if shares else None}
 
 
 def rrd_stats(rrd: Path) -> tuple[int, bool]:
@@ -135,10 +157,13 @@ def write(out: Path, rows: dict[str, list[dict[str, Any]]], repeats: int,
                      f"{'yes' if r['excess_warning'] else 'no'} | "
                      f"{r['mb_per_1000_steps']:.1f} | {load_s} |")
     lines += ["", f"Recording overhead, medians of {repeats} interleaved runs each:", "",
-              "| N | steps | ticks/s without | ticks/s with | cost |", "|---|---|---|---|---|"]
+              "| N | steps | ticks/s without | ticks/s with | cost | the recorder's share of "
+              "the run's CPU |", "|---|---|---|---|---|---|"]
     for r in rows["overhead"]:
+        share = r.get("recorder_cpu_share")
         lines.append(f"| {r['n']} | {r['steps']} | {r['off']:.1f} | {r['on']:.1f} | "
-                     f"{100 * r['cost']:.1f} % |")
+                     f"{100 * r['cost']:.1f} % | "
+                     f"{'-' if share is None else f'{100 * share:.1f} %'} |")
     lines += ["", "Every run: " + "; ".join(
         f"N = {r['n']} without {', '.join(f'{x:.1f}' for x in r['off_all'])}, with "
         f"{', '.join(f'{x:.1f}' for x in r['on_all'])}" for r in rows["overhead"])

@@ -45,12 +45,15 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+CDP_TIMEOUT_S = 180.0  # a software-rendered capture on two loaded cores can take a minute
+
+
 class WebSocket:
     """Just enough of RFC 6455 for CDP: text frames, client masking, no fragmentation out."""
 
     def __init__(self, url: str) -> None:
         u = urllib.parse.urlparse(url)
-        self.sock = socket.create_connection((u.hostname, u.port), timeout=60)
+        self.sock = socket.create_connection((u.hostname, u.port), timeout=CDP_TIMEOUT_S)
         key = base64.b64encode(os.urandom(16)).decode()
         self.sock.sendall((f"GET {u.path} HTTP/1.1\r\nHost: {u.hostname}:{u.port}\r\n"
                            "Upgrade: websocket\r\nConnection: Upgrade\r\n"

@@ -171,3 +171,20 @@ def test_generated_broadcast_check_equals_the_loop(over: dict, drop: bool) -> No
     if drop and over:
         del bc[next(iter(over))]
     assert _check_outcome(check_broadcast, bc) == _check_outcome(check_broadcast_loop, bc)
+
+
+def test_lean_runtime_sets_one_thread_unless_told_otherwise(monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """A robot's Zenoh runtimes go onto one thread, but a ZENOH_RUNTIME the user set wins."""
+    import os
+
+    from wire.zsession import ONE_THREAD_RUNTIME, lean_runtime
+
+    monkeypatch.delenv("ZENOH_RUNTIME", raising=False)
+    lean_runtime()
+    assert os.environ["ZENOH_RUNTIME"] == ONE_THREAD_RUNTIME
+    for rt in ("rx", "tx", "net", "acc"):
+        assert f"{rt}: (handover: app)" in ONE_THREAD_RUNTIME
+    monkeypatch.setenv("ZENOH_RUNTIME", "(rx: (worker_threads: 2))")
+    lean_runtime()
+    assert os.environ["ZENOH_RUNTIME"] == "(rx: (worker_threads: 2))"
