@@ -72,6 +72,10 @@ def overhead(n: int, repeats: int) -> dict[str, Any]:
         for record, col in ((False, off), (True, on)):
             with tempfile.TemporaryDirectory() as tmp:
                 s = spawn(n, steps, record, Path(tmp))
+                if "timing" not in s:  # the run failed: said, and left out of the medians
+                    print(f"N={n} {'with' if record else 'without'} recording: the run "
+                          f"ended early: {(s.get('end') or {}).get('reason')}", flush=True)
+                    continue
                 col.append(s["timing"]["steps_per_s"])
                 if record and (share := recorder_share(s)) is not None:
                     shares.append(share)
@@ -112,7 +116,8 @@ def file_row(n: int, pngs: Path | None) -> dict[str, Any]:
         load = load_time(rrd, png)
     return {"n": n, "steps": steps, "rrd_bytes": size, "chunks": chunks,
             "excess_warning": warned, "mb_per_1000_steps": size / 1e6 * 1000 / steps,
-            "load_s": load, "ticks_per_s": s["timing"]["steps_per_s"]}
+            "load_s": load, "ticks_per_s": s.get("timing", {}).get("steps_per_s"),
+            "end": (s.get("end") or {}).get("reason")}  # a run that failed says why here
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in [int(x) for x in a.files.split(",") if x]:
         rows["files"].append(r := file_row(n, a.pngs))
         print(f"file N={n}: {r['chunks']} chunks, {r['mb_per_1000_steps']:.1f} MB per 1000 "
-              f"steps, load {r['load_s']} s", flush=True)
+              f"steps, load {r['load_s']} s; the run: {r['end']}", flush=True)
         load.append(os.getloadavg()[0])
     write(a.out, rows, a.repeats, load)
     return 0
