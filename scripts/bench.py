@@ -440,7 +440,12 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               " and only queues the inbox bytes (it never blocks, so it cannot starve that "
               "thread); the robot's main thread decodes, steps and publishes. Zenoh's runtimes "
               "run on one thread per robot process (wire.zsession.ONE_THREAD_RUNTIME) instead of"
-              " five (fewer wake-ups per message).",
+              " five (fewer wake-ups per message: at N = 201 in lockstep, two runs each on "
+              "the loaded machine, 0.56 and 0.49 ms of robot CPU per robot and tick against "
+              "0.62 and 0.55 with Zenoh's default runtime; the bare ceiling's voluntary "
+              "context switches fell by 40 %). The world keeps Zenoh's default runtime and "
+              "its outbox callback on a Python thread: filed on the receive thread, the "
+              "world's CPU per tick rose (GIL waits).",
               "- The world scores tick k (RunLog, leader trace, the truth message) after it "
               "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
               "real time is the period less the integration and the next inboxes only.",
