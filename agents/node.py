@@ -65,8 +65,9 @@ def parse(argv: list[str] | None) -> NodeConfig:
 def run(cfg: NodeConfig) -> int:
     import zenoh
 
-    from wire.zsession import client_config, open_session
+    from wire.zsession import client_config, lean_runtime, open_session
 
+    lean_runtime()
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     try:  # the run's controller, imported here (a zygote's fork too: after the fork)
@@ -83,8 +84,10 @@ def run(cfg: NodeConfig) -> int:
     pub = session.declare_publisher(keys.robot_out(cfg.run, cfg.robot_id),
                                     congestion_control=zenoh.CongestionControl.BLOCK,
                                     express=False)  # batching is faster (docs/performance.md)
-    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id),
-                                     lambda s: inbox_q.put(s.payload.to_bytes()))
+    # the callback runs on Zenoh's receive thread itself (indirect=False: no Python thread
+    # between), and only queues the bytes: it never blocks, so it cannot starve that thread
+    sub = session.declare_subscriber(keys.robot_in(cfg.run, cfg.robot_id), zenoh.handlers.Callback(
+        lambda s: inbox_q.put(s.payload.to_bytes()), indirect=False))
 
     def on_status(sample: zenoh.Sample) -> None:
         try:

@@ -108,6 +108,7 @@ class Mailbox:
         self.opened = -1  # last tick whose inboxes went out: no honest outbox is ahead of it
         self.c = counters
         self.conflicts: dict[int, int] = {}  # robot id -> duplicate outboxes on its key
+        self.last_in: dict[int, float] = {}  # tick -> clock when its latest outbox was filed
 
     def on_sample(self, key: str, data: bytes) -> str | None:
         """File one received sample. Returns a line to log for the first refusal of each
@@ -141,6 +142,7 @@ class Mailbox:
                 return
             else:
                 self.by_tick[out["tick"]][out["id"]] = out
+                self.last_in[out["tick"]] = self.clock()
             prev = self.latest.get(out["id"])
             if prev is None or prev["tick"] < out["tick"]:
                 self.latest[out["id"]] = out
@@ -179,6 +181,12 @@ class Mailbox:
             for t in [t for t in self.by_tick if t <= tick]:
                 del self.by_tick[t]
             return outs
+
+    def last_answer(self, tick: int) -> float | None:
+        """When the last outbox of `tick` filed before its integration came in (None: none
+        did); forgets the tick."""
+        with self.cond:
+            return self.last_in.pop(tick, None)
 
 
 class Liveness:
@@ -249,13 +257,35 @@ class TickLoop:
                sink: TickSink | None = None) -> float:
         """The second half of `step`: score tick k, record it, integrate the outboxes."""
         w = self.world
-        err = self.log.record(k, w.poses, outs, w.present)
-        if self.plan:
-            self.trace.record(w.poses, outs, self.runner.groups_at(k), self.log.last_sep)
+        err = self._score(k, w.poses, w.present, outs)
         if sink is not None:
             sink.tick(self, k, alive, outs)
         w.apply(outs)
         self.done, self.last_error = k + 1, err
+        return err
+
+    def step_deferred(self, k: int, ex: Exchange) -> Scoring:
+        """`step` without the scoring: faults, inboxes, exchange, integration; the scoring of
+        tick k (RunLog, leader trace; the sink is the caller's) comes back as a `Scoring` of
+        a snapshot of the tick, to run later. The world process runs it once it published
+        tick k + 1's inboxes, while the robots compute, instead of between the tick's
+        deadline and the next inboxes. Same numbers as `step`: the same inputs, scored in
+        the same order."""
+        alive, outs = self._exchange(k, ex)
+        w = self.world
+        snap = Scoring(self, k, w.t_s, w.poses, w.present.copy(), w.inbox_ids, alive, outs)
+        w.apply(outs)  # a new poses array: the snapshot's stays tick k's
+        self.done = k + 1
+        return snap
+
+    def _exchange(self, k: int, ex: Exchange) -> tuple[list[int], dict[int, Outbox]]:
+        alive, inboxes = self.begin(k, ex)
+        return alive, ex.exchange(k, inboxes)
+
+    def _score(self, k: int, poses: Any, present: Any, outs: dict[int, Outbox]) -> float:
+        err = self.log.record(k, poses, outs, present)
+        if self.plan:
+            self.trace.record(poses, outs, self.runner.groups_at(k), self.log.last_sep)
         return err
 
     def summary(self, timing: dict[str, float], extra: dict[str, Any] | None = None,
@@ -276,6 +306,27 @@ class TickLoop:
         if self.out is not None:
             write_summary(self.out, summary)
         return summary
+
+
+@dataclass
+class Scoring:
+    """Tick k as it was integrated (poses before the move, bodies present, who heard whom,
+    the outboxes), for `TickLoop.step_deferred`'s scoring after the world moved on."""
+
+    loop: TickLoop
+    k: int
+    t_s: float
+    poses: Any
+    present: Any
+    inbox_ids: list[list[int]]
+    alive: list[int]
+    outs: dict[int, Outbox]
+
+    def __call__(self) -> float:
+        """Score the tick (each Scoring once, in tick order); the swarm-mean true error."""
+        err = self.loop._score(self.k, self.poses, self.present, self.outs)
+        self.loop.last_error = err
+        return err
 
 
 def message_counts(c: Counters, mail: Mailbox) -> dict[str, Any]:

@@ -21,9 +21,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,7 @@ from wire.proc import die_with_parent, stop_event
 from wire.status import decode_status, encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
 from world.faults import PROCESS_KINDS, describe_event
-from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, message_counts
+from world.lockstep import Counters, Liveness, Mailbox, Outbox, Scoring, TickLoop, message_counts
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
 STATUS_EVERY_TICKS = 10
@@ -114,6 +116,8 @@ class BusExchange:
         rate = cfg.spec.clock.rate_hz
         self.period = None if rate is None else 1.0 / rate
         self.next_tick = time.monotonic()
+        self.after_publish: Callable[[], None] | None = None  # run after each tick's puts
+        self.timeline = Timeline()
         block = zenoh.CongestionControl.BLOCK
         self.pubs = {i: session.declare_publisher(keys.robot_in(cfg.run, i),
                                                   congestion_control=block, express=EXPRESS)
@@ -171,10 +175,14 @@ class BusExchange:
             time.sleep(0.005)
 
     def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Outbox]:
+        t_open = time.monotonic()
         self.mail.open(tick)
         for i, data in inboxes.items():
             self.pubs[i].put(data)
             self.counters.sent += 1
+        t_sent = time.monotonic()
+        if self.after_publish is not None:  # the previous tick's scoring, while robots work
+            self.after_publish()
         alive = set(inboxes)
         if self.period is None:
             self.mail.wait_all(tick, alive, self.liveness,
@@ -187,9 +195,11 @@ class BusExchange:
             self.next_tick = max(self.next_tick + self.period,
                                  now + MIN_ANSWER_PERIODS * self.period)
             time.sleep(max(0.0, self.next_tick - now))
+        t_take = time.monotonic()
         outs = self.mail.take(tick, realtime=self.period is not None,
                               alive=alive & self.liveness())
         self.counters.tally(tick, alive, outs)
+        self.timeline.add(t_open, t_sent, self.mail.last_answer(tick), t_take)
         return outs
 
     def undeclare(self) -> None:
@@ -201,19 +211,52 @@ class BusExchange:
                 pass
 
 
+class Timeline:
+    """Where each tick's time went, on the world's clock: the gap from the previous tick's
+    integration to this one's first inbox (integration, faults, sensing, encoding), the
+    puts of the inboxes, the last outbox filed in time, and the window the robots had (first
+    inbox to integration). summary.json `timeline`: p50 / p90 / max of each, in ms."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, float, float, float]] = []
+        self.prev_take: float | None = None
+
+    def add(self, t_open: float, t_sent: float, t_last: float | None, t_take: float) -> None:
+        gap = math.nan if self.prev_take is None else t_open - self.prev_take
+        last = math.nan if t_last is None else t_last - t_open
+        self.rows.append((gap, t_sent - t_open, last, t_take - t_open))
+        self.prev_take = t_take
+
+    def summary(self) -> dict[str, dict[str, float | None]]:
+        out: dict[str, dict[str, float | None]] = {}
+        for j, name in enumerate(("gap_ms", "publish_ms", "last_answer_ms", "window_ms")):
+            xs = sorted(1e3 * r[j] for r in self.rows if r[j] == r[j])
+            out[name] = {"p50": _q(xs, 0.5), "p90": _q(xs, 0.9),
+                         "max": xs[-1] if xs else None}
+        return out
+
+
+def _q(xs: list[float], p: float) -> float | None:
+    return xs[min(len(xs) - 1, int(p * len(xs)))] if xs else None
+
+
 class TruthSink:
     """A tick's ground truth on world/tick, for the recorder and observers."""
 
     def __init__(self, pub: Any, ex: BusExchange) -> None:
         self.pub, self.ex, self.t0 = pub, ex, time.perf_counter()
 
-    def tick(self, loop: TickLoop, k: int, alive: list[int], outs: dict[int, Outbox]) -> None:
-        w, c = loop.world, self.ex.counters
+    def counts(self) -> tuple[list[int], float]:
+        """The message counters and seconds since the first tick, as of now."""
+        c = self.ex.counters
+        return [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0
+
+    def tick(self, s: Scoring, counts: tuple[list[int], float]) -> None:
+        """Tick s.k's truth, with the `counts` taken when it was integrated."""
         self.pub.put(truth_message(
-            k, w.t_s, w.poses, alive, outbox_rows(outs), w.inbox_ids,
-            [c.sent, c.delivered, c.late, c.invalid, c.missed], time.perf_counter() - self.t0,
-            [i for i in w.ids if not w.present[i]],
-            user_values(outs) if loop.spec.control.user else None))
+            s.k, s.t_s, s.poses, s.alive, outbox_rows(s.outs), s.inbox_ids, counts[0],
+            counts[1], [i for i in range(len(s.present)) if not s.present[i]],
+            user_values(s.outs) if self.ex.cfg.spec.control.user else None))
 
 
 def run(cfg: WorldNodeConfig) -> int:
@@ -234,7 +277,7 @@ def run(cfg: WorldNodeConfig) -> int:
 
     ex = BusExchange(cfg, session, loop.world.ids, stop, status)
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
-    subs = [
+    subs = [  # not on the receive thread (indirect=False): its GIL waits cost the world more
         session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
             str(s.key_expr), s.payload.to_bytes())),
         session.declare_subscriber(keys.all_robot_status(cfg.run), lambda s: ex.on_robot_status(
@@ -286,20 +329,36 @@ def _wait_ready(cfg: WorldNodeConfig, ex: BusExchange, recorder_up: threading.Ev
 
 def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink,
           stop: Any, status: Any, ready_s: float) -> int:
-    """The run's ticks on the one loop; then summary.json and the world's "done"."""
+    """The run's ticks on the one loop; then summary.json and the world's "done". Tick k
+    is scored, and its truth published, once tick k + 1's inboxes are out (see
+    `TickLoop.step_deferred`): the robots' window is the period less the integration and
+    the next inboxes only."""
     spec = cfg.spec
     t0 = time.perf_counter()
+    pending: list[tuple[Scoring, tuple[list[int], float]]] = []  # integrated, not scored
+
+    def score() -> None:
+        while pending:
+            s, counts = pending.pop()
+            s()
+            sink.tick(s, counts)
+
+    ex.after_publish = score
     for k in range(spec.steps):
         if stop.is_set():
             break
         ex.tick_now = k
-        err = loop.step(k, ex, sink)
+        pending.append((loop.step_deferred(k, ex), sink.counts()))
         if k % STATUS_EVERY_TICKS == 0 or k == spec.steps - 1:
+            if k == spec.steps - 1:
+                score()
+            err = loop.last_error  # of the tick scored last: k - 1 (k at the end)
             wall = time.perf_counter() - t0
             status("progress", step=k + 1, steps=spec.steps, sim_time_s=loop.world.t_s,
                    mean_error_m=None if err != err else err,
                    ticks_per_s=(k + 1) / wall if wall > 0 else 0.0,
                    late_ticks=ex.counters.late_ticks)
+    score()  # the last tick integrated, if a stop came first
     wall = time.perf_counter() - t0
     done = loop.done
     with ex.liveness.lock:
@@ -307,7 +366,7 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
     loop.summary({"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
                   "ready_s": ready_s},
                  {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv,
-                  **_controller_errors(spec, ex)})
+                  **_controller_errors(spec, ex), "timeline": ex.timeline.summary()})
     status("done", steps=done, interrupted=done < spec.steps)
     return 0 if done == spec.steps else 130
 
