@@ -20,7 +20,7 @@ from pathlib import Path
 
 from launcher.engine import run_inprocess
 from launcher.progress import Progress
-from model.faultplan import FaultError, FaultPlan, plan_from_options
+from model.faultplan import FaultError, FaultPlan, body_plan_from_options, plan_from_options
 from model.routes import ROUTE_NAMES
 from model.spec import (
     BEHAVIOURS,
@@ -131,7 +131,8 @@ SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route"
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
-                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"))
+                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"),
+                ("bias", "--bias"), ("dropout", "--dropout"), ("slip", "--slip"))
 
 
 def _fail(message: str) -> None:
@@ -165,7 +166,7 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
         record = RecordSpec(not getattr(args, "no_record", False),
                             None if inboxes == "all" else inboxes or INBOXES_DEFAULT)
         plan = plan_from_options(args.kill_leader_at, args.kill, args.drop, args.latency,
-                                 args.jitter or 0, args.scenario) \
+                                 args.jitter or 0, args.scenario) + _body_plan(args) \
             if hasattr(args, "kill") else FaultPlan()
         return RunSpec(n=n, steps=steps, seed=1 if args.seed is None else args.seed,
                        route=args.route or "straight", control=control, faults=plan,
@@ -235,6 +236,23 @@ def _add_fault_options(p: argparse.ArgumentParser) -> None:
                    help="with --latency: plus a seeded uniform 0..J ticks per delivery")
     g.add_argument("--scenario", type=Path, default=None, metavar="FILE",
                    help="a TOML file of [[fault]] tables (scenarios/*.toml)")
+    _add_body_fault_options(g)
+
+
+def _add_body_fault_options(g: argparse._ArgumentGroup) -> None:
+    """Sensor and wheel faults for the whole run (checked in model.faultplan)."""
+    g.add_argument("--bias", default=None, metavar="R[,B]",
+                   help="every detection's range off by R m (and bearing by B rad)")
+    g.add_argument("--dropout", default=None, metavar="P",
+                   help="lose each single detection with probability P (the broadcast "
+                   "still arrives)")
+    g.add_argument("--slip", default=None, metavar="REL[,ABS]",
+                   help="wheel slip: applied v, w = command * (1 + REL z) (+ ABS z), z ~ N(0,1)")
+
+
+def _body_plan(args: argparse.Namespace) -> FaultPlan:
+    return body_plan_from_options(getattr(args, "bias", None), getattr(args, "dropout", None),
+                                  getattr(args, "slip", None))
 
 
 # -- end faults ------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The fault plan: what goes wrong in a run and when, as data (pure: no world, no engine).
 
 A `FaultPlan` is a tuple of faults, parsed from command-line options (`--kill-leader-at`,
-`--kill ID@STEP`, `--drop P`, `--latency D`) and/or a TOML scenario file (docs/faults.md),
+`--kill ID@STEP`, `--drop P`, `--latency D`, `--bias`, `--dropout P`, `--slip`) and/or a TOML
+scenario file (docs/faults.md),
 checked against a run's size and length. world/faults.py applies a plan to a world.
 """
 
@@ -121,10 +122,56 @@ class BadActor:
     count: int = 20
 
 
-Fault = Crash | Pause | Restart | Drop | Latency | Partition | Noise | Arrive | BadActor
+@dataclass(frozen=True)
+class Bias:
+    """A constant sensor error from step to until: every detection made by a robot in `ids`
+    (None: every robot) reads range + range_m (clipped at 0) and bearing + bearing_rad
+    (wrapped), after any noise. Several biases add up."""
+
+    step: int
+    range_m: float = 0.0
+    bearing_rad: float = 0.0
+    until: int | None = None
+    ids: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Dropout:
+    """From step to until each single detection made by a robot in `ids` (None: all) is
+    lost with probability p, seeded: that robot has no range and bearing of that neighbour
+    this tick. The neighbour's broadcast still arrives (the radio does not depend on the
+    range sensor); it carries no position."""
+
+    step: int
+    p: float
+    until: int | None = None
+    ids: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """Wheel slip from step to until for robots in `ids` (None: all): the applied speeds are
+    v * (1 + v_rel * z1) + v_abs_mps * z2 and w * (1 + w_rel * z3) + w_abs_rps * z4 with
+    z ~ N(0, 1) seeded per robot and tick, of the command as saturated, then clipped to the
+    speed limits again. Several actuation faults apply one after the other."""
+
+    step: int
+    v_rel: float = 0.0
+    w_rel: float = 0.0
+    v_abs_mps: float = 0.0
+    w_abs_rps: float = 0.0
+    until: int | None = None
+    ids: tuple[int, ...] | None = None
+
+
+Fault = (Crash | Pause | Restart | Drop | Latency | Partition | Noise | Arrive | BadActor
+         | Bias | Dropout | Actuation)
 KINDS: dict[str, type] = {"crash": Crash, "pause": Pause, "restart": Restart, "drop": Drop,
                           "latency": Latency, "partition": Partition, "noise": Noise,
-                          "arrive": Arrive, "badactor": BadActor}
+                          "arrive": Arrive, "badactor": BadActor, "bias": Bias,
+                          "dropout": Dropout, "actuation": Actuation}
+BODY_KINDS = ("bias", "dropout", "actuation")  # faults of a robot's own sensor and wheels
+MAX_SLIP = 10.0  # the largest sigma an actuation fault may ask (relative, m/s or rad/s)
 ARRIVE_MIN_M = 1.5  # an arriving robot is set down at least this far from its anchor robot
 ARRIVE_GAP_M = 1.0  # and at least this far from every body (the start placement's gap)
 ARRIVE_TRIES = 200
@@ -267,6 +314,7 @@ CONVERTERS = {
     "p": _float, "src": _opt_ids, "dst": _opt_ids, "ticks": _int, "jitter": _int,
     "groups": _groups, "range_m": _float, "bearing_rad": _float, "mode": _mode,
     "target": _int, "count": _int, "near_m": _float,
+    "v_rel": _float, "w_rel": _float, "v_abs_mps": _float, "w_abs_rps": _float,
 }
 
 
@@ -284,11 +332,11 @@ def _build(table: Any, where: str) -> Fault:
         raise FaultError(f"{where}: unknown key {extra[0]!r}; keys: {', '.join(sorted(names))}")
     args = {}
     for f in dataclasses.fields(cls):
-        if f.name in table:
+        if f.name in table and not (table[f.name] is None and f.default is None):
             args[f.name] = CONVERTERS[f.name](table[f.name], f.name, where)
         elif f.default is dataclasses.MISSING:
             raise FaultError(f"{where}: missing key {f.name!r}")
-    if cls in (Restart, Arrive) and args["ids"] == LEADER:
+    if cls in (Restart, Arrive, Bias, Dropout, Actuation) and args.get("ids") == LEADER:
         raise FaultError(f"{where}: {kind} needs robot ids, not \"leader\"")
     return cls(**args)  # type: ignore[no-any-return]
 
@@ -339,6 +387,42 @@ def plan_from_options(kill_leader_at: int | None = None, kills: list[str] | None
     return plan + load_scenario(scenario) if scenario is not None else plan
 
 
+def _numbers(text: str, flag: str, most: int) -> list[float]:
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        vals = []
+    if not 1 <= len(vals) <= most or not all(math.isfinite(v) for v in vals):
+        raise FaultError(f"{flag} must be {'1 or 2 numbers (a,b)' if most == 2 else 'a number'}"
+                         f", got {text!r}")
+    return vals
+
+
+def body_plan_from_options(bias: str | None = None, dropout: str | None = None,
+                           slip: str | None = None) -> FaultPlan:
+    """The shorthands of the sensor and wheel faults, each for the whole run and every
+    robot: `--bias R[,B]` (range bias m, bearing bias rad), `--dropout P` (each detection
+    lost with probability P), `--slip REL[,ABS]` (relative sigma of v and w, and an
+    additive sigma in m/s and rad/s). Checked here (one line naming the flag)."""
+    faults: list[Fault] = []
+    if bias is not None:
+        r, b = (_numbers(bias, "--bias", 2) + [0.0])[:2]
+        if not (abs(r) <= 10.0 and abs(b) <= math.pi):
+            raise FaultError(f"--bias needs |range| <= 10 m and |bearing| <= pi, got {bias!r}")
+        faults.append(Bias(step=0, range_m=r, bearing_rad=b))
+    if dropout is not None:
+        (p,) = _numbers(dropout, "--dropout", 1)
+        if not 0.0 <= p <= 1.0:
+            raise FaultError(f"--dropout must be in [0, 1], got {dropout}")
+        faults.append(Dropout(step=0, p=p))
+    if slip is not None:
+        rel, ab = (_numbers(slip, "--slip", 2) + [0.0])[:2]
+        if not (0.0 <= rel <= MAX_SLIP and 0.0 <= ab <= MAX_SLIP):
+            raise FaultError(f"--slip sigmas must be in [0, {MAX_SLIP:g}], got {slip!r}")
+        faults.append(Actuation(step=0, v_rel=rel, w_rel=rel, v_abs_mps=ab, w_abs_rps=ab))
+    return FaultPlan(tuple(faults))
+
+
 # -- checks ----------------------------------------------------------------------------------
 def _check_one(f: Fault, where: str, n: int, steps: int) -> None:
     def ids_ok(ids: Any, name: str) -> None:
@@ -368,6 +452,13 @@ def _check_one(f: Fault, where: str, n: int, steps: int) -> None:
         ids_ok(flat, "groups")
     if isinstance(f, Noise) and (f.range_m < 0 or f.bearing_rad < 0):
         raise FaultError(f"{where}: noise sigmas must be >= 0")
+    if isinstance(f, Dropout) and not 0.0 <= f.p <= 1.0:
+        raise FaultError(f"{where}: p {f.p} is not in [0, 1]")
+    if isinstance(f, Bias) and not (abs(f.range_m) <= 10.0 and abs(f.bearing_rad) <= math.pi):
+        raise FaultError(f"{where}: bias must have |range_m| <= 10 and |bearing_rad| <= pi")
+    if isinstance(f, Actuation) and not all(
+            0.0 <= x <= MAX_SLIP for x in (f.v_rel, f.w_rel, f.v_abs_mps, f.w_abs_rps)):
+        raise FaultError(f"{where}: actuation sigmas must be in [0, {MAX_SLIP:g}]")
     if isinstance(f, Arrive):
         if f.step < 1:
             raise FaultError(f"{where}: a robot present at step 0 does not arrive (step >= 1)")

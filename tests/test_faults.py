@@ -22,6 +22,7 @@ from wire import keys
 from wire.messages import decode_inbox, decode_truth
 from world.faultmetrics import LeaderTrace, components, fault_metrics, recovery_step, settled
 from world.faults import (
+    BODY_KINDS,
     KINDS,
     Crash,
     Drop,
@@ -38,13 +39,19 @@ from world.world import World, WorldConfig
 pytestmark = pytest.mark.timeout(240)
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "scenarios" / "example.toml"
+SENSING = ROOT / "scenarios" / "sensing.toml"
 
 
 # -- the plan -----------------------------------------------------------------------------------
-def test_example_scenario_has_every_kind_and_round_trips() -> None:
+def test_example_scenarios_have_every_kind_and_round_trip() -> None:
+    """example.toml has every kind but the sensor and wheel ones (it is a golden run's
+    plan), sensing.toml has those."""
     plan = load_scenario(EXAMPLE).check(11, 1200)
-    assert {kind_of(f) for f in plan.faults} == set(KINDS)
-    assert FaultPlan.from_json(plan.to_json()) == plan
+    body = load_scenario(SENSING).check(11, 1200)
+    assert {kind_of(f) for f in plan.faults} == set(KINDS) - set(BODY_KINDS)
+    assert {kind_of(f) for f in body.faults} == set(BODY_KINDS)
+    for p in (plan, body):
+        assert FaultPlan.from_json(p.to_json()) == p
 
 
 BAD_SCENARIOS = [
@@ -71,6 +78,15 @@ BAD_SCENARIOS = [
      'ids = [2, 3]\nstep = 60', "robot 2 already arrives at step 50"),
     ('[[fault]]\nkind = "crash"\nids = [2]\nstep = 50\nremove = true\n[[fault]]\n'
      'kind = "arrive"\nids = [2]\nstep = 50', "robot 2 arrives only at step 50"),
+    ('[[fault]]\nkind = "dropout"\np = 1.2\nstep = 0', "p 1.2 is not in [0, 1]"),
+    ('[[fault]]\nkind = "dropout"\nstep = 0', "missing key 'p'"),
+    ('[[fault]]\nkind = "bias"\nrange_m = "a"\nstep = 0', "range_m must be a finite number"),
+    ('[[fault]]\nkind = "bias"\nbearing_rad = 4.0\nstep = 0', "|bearing_rad| <= pi"),
+    ('[[fault]]\nkind = "bias"\nrange_m = 0.1\nstep = 0\nids = [7]', "robot id 7 in ids"),
+    ('[[fault]]\nkind = "actuation"\nv_rel = -0.1\nstep = 0', "actuation sigmas must be in"),
+    ('[[fault]]\nkind = "actuation"\nv_rel = 0.1\nstep = 0\nids = "leader"',
+     "actuation needs robot ids"),
+    ('[[fault]]\nkind = "actuation"\nslip = 0.1\nstep = 0', "unknown key 'slip'"),
     ("this is = not toml [", "not TOML"),
     ("[run]\nn = 3", "unknown top-level key 'run'"),
 ]
@@ -93,7 +109,9 @@ def test_bad_scenario_is_one_line_and_exit_2(tmp_path: Path, capsys: Any, text: 
 
 @pytest.mark.parametrize("args", [["--kill", "3"], ["--kill", "9@10"], ["--drop", "2"],
                                   ["--kill-leader-at", "5000"], ["--jitter", "2"],
-                                  ["--scenario", "/nonexistent.toml"]])
+                                  ["--scenario", "/nonexistent.toml"], ["--dropout", "1.5"],
+                                  ["--dropout", "x"], ["--bias", "0.1,9"], ["--slip", "-1"],
+                                  ["--slip", "0.1,0.1,0.1"]])
 def test_bad_fault_options_in_a_real_process(args: list[str], tmp_path: Path) -> None:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--n", "5", "--steps",
                         "100", "--out", str(tmp_path / "o"), *args], capture_output=True,

@@ -32,7 +32,8 @@ STATUS_EVENTS = ("ready", "progress", "fault", "done", "failed")
 # world.faults event kinds: a fault kind of model.faultplan.KINDS, or the end of one
 FAULT_EVENT_KINDS = ("crash", "pause", "resume", "restart", "drop", "drop_end", "latency",
                      "latency_end", "partition", "heal", "noise", "noise_end", "arrive",
-                     "badactor")
+                     "badactor", "bias", "bias_end", "dropout", "dropout_end", "actuation",
+                     "actuation_end")
 
 
 @dataclass(frozen=True)

@@ -208,7 +208,9 @@ def report(runner: Any, trace: LeaderTrace, log: Any, poses: np.ndarray, present
     formed = first_formed(log.mean_err)
     states = {i: str(st) for i, st in runner.state.items()}  # world.faults.RobotState names
     after = [x for x in trace.min_sep[formed:] if math.isfinite(x)] if formed is not None else []
+    body = getattr(runner, "body", None)  # world.faults.BodyFaults: sensor and wheel faults
     return {
+        **({} if body is None else {"body_faults": dict(body.counters)}),
         "fault_plan": runner.plan.describe(),
         "events": runner.events,
         "faults": fault_metrics(runner.events, trace, log.mean_err, log.mean_tracked, dt_s),

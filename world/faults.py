@@ -18,7 +18,14 @@ canonical JSON (kind and fields) and an occurrence number among identical faults
 is a function of (seed, the fault, s, j, i) only, however an engine iterates, and adding a
 fault to a plan (say `--kill leader@S`, which goes before `--drop`) changes nothing before
 S. An arrival draws its spots from its own stream the same way. Detections are physics,
-not messages: faults never hide a body from a sensor (only `remove` does).
+not messages: message faults never hide a body from a sensor (only `remove` does).
+
+A robot's own sensor and wheels (`BodyFaults`): a bias shifts the detections of the robots it
+names, a dropout loses single detections (an (N, N) matrix per active fault and tick from
+the fault's stream, [observer i, sensed j]) but not the sensed robot's broadcast, which
+still arrives; an actuation fault perturbs the applied (v, w) of the running robots it
+names with an (N, 4) standard-normal matrix per active fault and tick, then clips to the
+speed limits. Both engines integrate in the one World, so they agree bit for bit.
 
 A robot's fault state is a small state machine (`RobotState`, `next_state`): it starts
 RUNNING, or ABSENT if it arrives later; CRASH takes a running or paused robot to CRASHED,
@@ -26,11 +33,13 @@ PAUSE a running one to PAUSED, RESUME a paused one back, RESTART a crashed one (
 removed) back to RUNNING, ARRIVE an absent one to RUNNING. Any other event raises and
 changes nothing; the runner skips (and logs as skipped) the robots a fault cannot apply to.
 The runner changes the world only through the `FaultWorld` methods (set_present,
-set_sensor_noise, install_links, place), never by writing its attributes.
+set_sensor_noise, install_links, install_body_faults, place), never by writing its
+attributes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -40,6 +49,7 @@ import numpy as np
 
 from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for the engines)
     ARRIVE_GAP_M,
+    BODY_KINDS,
     ARRIVE_MIN_M,
     ARRIVE_TRIES,
     BAD_ACTOR_MODES,
@@ -51,10 +61,13 @@ from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for 
     MAX_BAD_MESSAGES,
     MAX_LATENCY_TICKS,
     PROCESS_KINDS,
+    Actuation,
     Arrive,
     BadActor,
+    Bias,
     Crash,
     Drop,
+    Dropout,
     Fault,
     FaultError,
     FaultPlan,
@@ -80,7 +93,8 @@ from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for 
     parse_kill,
     plan_from_options,
 )
-from world.sensing import SensorConfig
+from model.kinematics import Limits, saturate, wrap_scalar
+from world.sensing import Detection, SensorConfig
 
 
 def fault_rng(seed: int, key: tuple[int, ...], s: int) -> np.random.Generator:
@@ -99,7 +113,8 @@ def _mask(ids: tuple[int, ...] | None, n: int) -> np.ndarray:
     return m
 
 
-def _active(f: Drop | Latency | Partition | Noise, k: int) -> bool:
+def _active(f: Drop | Latency | Partition | Noise | Bias | Dropout | Actuation, k: int,
+            ) -> bool:
     return f.step <= k and (f.until is None or k < f.until)
 
 
@@ -192,6 +207,72 @@ def delivery_fate(plan: FaultPlan, n: int, seed: int, s: int, j: int, i: int) ->
     return None if dropped[j, i] else int(delay[j, i])
 
 
+# -- a robot's own sensor and wheels ---------------------------------------------------------
+class BodyFaults:
+    """Bias and dropout of detections, slip of the wheels (the module's text); counters of
+    what they did (summary.json `body_faults`)."""
+
+    def __init__(self, plan: FaultPlan, n: int, seed: int) -> None:
+        self.n, self.seed = n, seed
+        keyed = list(zip(plan.stream_keys(), plan.faults, strict=True))
+        self.biases = [f for f in plan.faults if isinstance(f, Bias)]
+        self.dropouts = [(key, f) for key, f in keyed if isinstance(f, Dropout)]
+        self.slips = [(key, f) for key, f in keyed if isinstance(f, Actuation)]
+        self.counters = {"detections_lost": 0, "detections_biased": 0, "commands_slipped": 0}
+
+    def sense(self, k: int, dets: list[list[Detection]], to: list[int],
+              ) -> list[list[Detection]]:
+        """Tick k's detections of the robots in `to` as their sensors report them (rows of
+        the others unchanged); the input is not modified."""
+        bias = [f for f in self.biases if _active(f, k)]
+        drops = [(key, f) for key, f in self.dropouts if _active(f, k)]
+        if not bias and not drops:
+            return dets
+        n = self.n
+        lost = np.zeros((n, n), dtype=bool)
+        for key, fd in drops:
+            lost |= (fault_rng(self.seed, key, k).random((n, n)) < fd.p) \
+                & _mask(fd.ids, n)[:, None]
+        shift = np.zeros((n, 2))
+        for fb in bias:
+            m = _mask(fb.ids, n)
+            shift[m, 0] += fb.range_m
+            shift[m, 1] += fb.bearing_rad
+        out = list(dets)
+        c = self.counters
+        for i in to:
+            dr, db = float(shift[i, 0]), float(shift[i, 1])
+            row = []
+            for j, r, b in dets[i]:
+                if lost[i, j]:
+                    c["detections_lost"] += 1
+                    continue
+                if dr or db:
+                    r, b = max(r + dr, 0.0), wrap_scalar(b + db)
+                    c["detections_biased"] += 1
+                row.append((j, r, b))
+            out[i] = row
+        return out
+
+    def actuate(self, k: int, cmd: np.ndarray, running: list[int], limits: Limits,
+                ) -> np.ndarray:
+        """The (N, 2) speeds applied at tick k for the commands `cmd` (robots not in
+        `running` keep theirs: a still body does not slip)."""
+        active = [(key, f) for key, f in self.slips if _active(f, k)]
+        if not active:
+            return cmd
+        n = self.n
+        u = saturate(cmd, limits)
+        run = _mask(tuple(running), n) if running else np.zeros(n, dtype=bool)
+        for key, fa in active:
+            z = fault_rng(self.seed, key, k).standard_normal((n, 4))
+            m = run & _mask(fa.ids, n)
+            u[m, 0] = u[m, 0] * (1.0 + fa.v_rel * z[m, 0]) + fa.v_abs_mps * z[m, 1]
+            u[m, 1] = u[m, 1] * (1.0 + fa.w_rel * z[m, 2]) + fa.w_abs_rps * z[m, 3]
+            self.counters["commands_slipped"] += int(m.sum())
+        return saturate(u, limits)
+
+
 # -- a robot's fault state -------------------------------------------------------------------
 class RobotState(enum.StrEnum):
     """Whether a robot is served this tick (RUNNING) and, if not, why; the value is the name
@@ -264,6 +345,7 @@ class FaultWorld(Protocol):
     def set_present(self, i: int, present: bool) -> None: ...
     def set_sensor_noise(self, range_m: float, bearing_rad: float) -> None: ...
     def install_links(self, links: LinkModel) -> None: ...
+    def install_body_faults(self, body: BodyFaults) -> None: ...
     def place(self, i: int, x: float, y: float, theta: float) -> None: ...
 
 
@@ -279,7 +361,8 @@ class _Action:
 
 def _actions(plan: FaultPlan) -> list[_Action]:
     ends = {"pause": "resume", "drop": "drop_end", "latency": "latency_end",
-            "partition": "heal", "noise": "noise_end"}
+            "partition": "heal", "noise": "noise_end", "bias": "bias_end",
+            "dropout": "dropout_end", "actuation": "actuation_end"}
     out = []
     for k, f in enumerate(plan.faults):
         kind = kind_of(f)
@@ -317,6 +400,10 @@ class FaultRunner:
         if plan.has("drop", "latency", "partition"):
             self.links = LinkModel(plan, len(world.ids), seed)
             world.install_links(self.links)
+        self.body: BodyFaults | None = None
+        if plan.has(*BODY_KINDS):
+            self.body = BodyFaults(plan, len(world.ids), seed)
+            world.install_body_faults(self.body)
 
     @property
     def stepped(self) -> list[int]:
@@ -390,6 +477,12 @@ class FaultRunner:
                     else (f.range_m, f.bearing_rad))
             self.world.set_sensor_noise(r, b)
             detail = {"range_m": r, "bearing_rad": b}
+        elif isinstance(f, (Bias, Dropout, Actuation)):
+            ids = [] if f.ids is None else list(f.ids)
+            detail = {k: v for k, v in dataclasses.asdict(f).items()
+                      if k not in ("step", "ids") and v not in (0.0, None)}
+            if kind.endswith("_end"):
+                detail = {}
         elif isinstance(f, Arrive):
             detail = self._arrive(f, self.keys[a.index], k)
             ids = [int(i) for i in detail["poses"]]

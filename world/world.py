@@ -3,8 +3,8 @@
 `World.inbox_bytes()` builds tick k's inbox for every live robot from the poses at k and the
 broadcasts received at k-1 (a broadcast reaches robots one tick after it was sent, as on a
 real radio); `World.apply(outboxes)` stores the broadcasts and integrates eq. (1) once.
-Faults (world.faults.FaultRunner) change the world only through four methods: `set_present`,
-`set_sensor_noise`, `install_links` and `place`.
+Faults (world.faults.FaultRunner) change the world only through five methods: `set_present`,
+`set_sensor_noise`, `install_links`, `install_body_faults` and `place`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from world import placement, sensing
 from world.sensing import SensorConfig
 
 if TYPE_CHECKING:
-    from world.faults import LinkModel
+    from world.faults import BodyFaults, LinkModel
 
 WORLD_SEED_KEY = 0  # spawn_key of the world's own stream (sensor noise)
 PLACEMENT_SEED_KEY = 2  # spawn_key of the initial placement
@@ -60,6 +60,7 @@ class World:
         self.broadcasts: dict[int, dict[str, Any]] = {}
         self.tick = 0
         self.links: LinkModel | None = None  # drops, delays, partitions (install_links)
+        self.body: BodyFaults | None = None  # sensor bias, dropouts, wheel slip
         self.sent: dict[int, dict[int, dict[str, Any]]] = {}  # with links: tick -> broadcasts
         # for the recording: per robot, the ids whose broadcast its last inbox carried (what
         # it heard, after drops and partitions); [] for a robot not served
@@ -84,6 +85,10 @@ class World:
         """Route every broadcast through `links` (drops, delays, partitions) from now on."""
         self.links = links
 
+    def install_body_faults(self, body: BodyFaults) -> None:
+        """Pass every detection and applied command through `body` (bias, dropout, slip)."""
+        self.body = body
+
     def place(self, i: int, x: float, y: float, theta: float) -> None:
         """Set robot i's body down at (x, y) m, heading theta rad (an arriving robot)."""
         self.poses[i] = (x, y, theta)
@@ -95,32 +100,37 @@ class World:
 
     def inbox_bytes(self, to: list[int] | None = None) -> dict[int, bytes]:
         """Tick k's encoded inbox for each id in `to` (default: every robot): its detections
-        and the broadcasts of exactly the robots it senses, each broadcast encoded once."""
+        and the broadcasts of exactly the robots within its sensor's reach, each broadcast
+        encoded once. Under a bias or dropout (BodyFaults) the detections are the sensor's
+        reading; a neighbour whose detection dropped out is still heard."""
         dets = self.detections()
+        to = self.ids if to is None else to
+        seen = dets if self.body is None else self.body.sense(self.tick, dets, to)
         self.inbox_ids = [[] for _ in self.ids]
         if self.links is not None:
-            return self._inbox_bytes_links(self.links, dets, self.ids if to is None else to)
+            return self._inbox_bytes_links(self.links, dets, seen, to)
         entries = {j: bc_entry(j, encode(bc)) for j, bc in self.broadcasts.items()}
         heading = self.poses[:, 2].tolist()
         tick, t = self.tick, self.t_s
         out = {}
-        for i in self.ids if to is None else to:
-            det = dets[i]  # (j, range, bearing) tuples: encoded as [j, range, bearing]
-            ids = [d[0] for d in det if d[0] in entries]
+        for i in to:
+            det = seen[i]  # (j, range, bearing) tuples: encoded as [j, range, bearing]
+            ids = [d[0] for d in dets[i] if d[0] in entries]
             self.inbox_ids[i] = ids
             out[i] = encode_inbox_entries(i, tick, tick, t, heading[i], det,
                                           [entries[j] for j in ids])
         return out
 
     def _inbox_bytes_links(self, links: LinkModel, dets: list[list[sensing.Detection]],
-                           to: list[int]) -> dict[int, bytes]:
+                           seen: list[list[sensing.Detection]], to: list[int],
+                           ) -> dict[int, bytes]:
         """inbox_bytes under faults: j's broadcast reaching i now is the one the LinkModel
         picks (sent 1 + delay ticks ago, not dropped, not cut by a partition)."""
         groups = links.groups_at(self.tick)
         enc: dict[tuple[int, int], bytes] = {}
         out = {}
         for i in to:
-            det = [[j, r, b] for j, r, b in dets[i]]
+            det = [[j, r, b] for j, r, b in seen[i]]
             ids, per = [], {}
             for j, _, _ in dets[i]:
                 s = links.pick(self.tick, j, i, self.sent, groups)
@@ -144,6 +154,8 @@ class World:
             cmd[i] = out["cmd"]
             new_bc[i] = out["bc"]
         self.broadcasts = new_bc
+        if self.body is not None:
+            cmd = self.body.actuate(self.tick, cmd, list(outboxes), self.cfg.limits)
         if self.links is not None:
             self.sent[self.tick] = new_bc
             for old in [t for t in self.sent if t < self.tick - self.links.max_delay]:
