@@ -35,7 +35,22 @@ def _formation_lines(s: dict[str, Any]) -> list[str]:
     lines.append(_convergence_line(s))
     lines.append(_separation_line(s.get("min_separation_m")))
     lines.append(_v_line(s))
-    return lines
+    return lines + _stall_lines(s)
+
+
+def _stall_lines(s: dict[str, Any]) -> list[str]:
+    """A line naming the stalled robots (world.stallmetrics), none if there are none."""
+    st = s.get("stalled") or {}
+    robots = st.get("robots") or {}
+    if not robots:
+        return []
+    why = []
+    for rid, r in robots.items():
+        how = [w for w, on in (("still off its slot", r.get("still")),
+                               ("heading flipping", r.get("flipping"))) if on]
+        why.append(f"{rid} ({', '.join(how)})")
+    return [f"stalled over the last {st.get('window_s', 0):g} s: robot"
+            f"{'s' if len(why) > 1 else ''} " + "; ".join(why)]
 
 
 def _convergence_line(s: dict[str, Any]) -> str:
@@ -55,7 +70,7 @@ def _separation_line(sep: float | None) -> str:
 
 
 def _v_line(s: dict[str, Any]) -> str:
-    problems = list(s.get("v_problems") or [])
+    problems = list(s.get("v_problems") or []) + list(s.get("slot_problems") or [])
     if "valid_v" not in s:
         return "V: not judged (no final follow graph in the summary)"
     if s.get("valid_v") and not problems:

@@ -21,7 +21,7 @@ from typing import IO, Any
 
 import numpy as np
 
-from world import metrics
+from world import metrics, stallmetrics
 from world.flockmetrics import FlockSeries
 from world.sensing import min_separation
 
@@ -50,6 +50,8 @@ class RunLog:
         self.sides: dict[int, int] = {}
         self.heard: dict[int, int] = {}  # robot id -> last step it had an outbox scored
         self.flock = FlockSeries() if behaviour != "formation" else None
+        self.slot_err: dict[int, float] = {}  # follower -> true slot error at its last tick
+        self.stall = stallmetrics.StallWatch()
         self.final_present: np.ndarray | None = None
         self.out_dir = out_dir
         self._files: dict[str, IO[bytes]] = {}
@@ -68,6 +70,7 @@ class RunLog:
         self.min_sep = min(self.min_sep, sep)
         if self.flock is not None:
             self.flock.add(poses, present)
+        self.stall.record(poses, outs)
         errs = []
         untracked = 0
         rows = []
@@ -83,8 +86,10 @@ class RunLog:
             if tgt is not None and tgt < self.n and bc["side"] != 0:
                 e = metrics.true_error(poses, i, tgt, bc["side"], self.l_d)
                 errs.append(math.hypot(e[0], e[1]))
+                self.slot_err[i] = errs[-1]
             else:
                 untracked += 1
+                self.slot_err[i] = math.nan
             if self._files:
                 rows.append(_robot_row(step, i, tgt, bc["side"], e, out, tel))
         mean = float(np.mean(errs)) if errs else math.nan
@@ -133,13 +138,19 @@ class RunLog:
         last = len(self.untracked) - 1
         judged = metrics.judged_robots(self.heard, last, alive, self.leader)
         problems = metrics.v_problems(self.leader, self.targets, self.sides, judged)
+        slots, off = stallmetrics.slot_report(judged, self.leader, self.targets, self.slot_err)
+        stalled = stallmetrics.stall_report(self.stall, judged, self.leader,
+                                            {int(i) for i in slots["off_slot"]})
         return {
             "mean_error_m": metrics.tail_mean(self.mean_tracked),
             "convergence_step": metrics.convergence_step(self.mean_err),
             "min_separation_m": self._min_sep(),
             "final_untracked": self.untracked[-1] if self.untracked else None,
-            "valid_v": not problems,
+            "valid_v": not problems and not off,
             "v_problems": problems,
+            "slot_problems": off,
+            "slots": slots,
+            "stalled": stalled,
         }
 
     def _flock_summary(self, final_poses: np.ndarray) -> dict[str, Any]:
