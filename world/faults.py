@@ -49,10 +49,10 @@ import numpy as np
 
 from model.faultplan import (  # noqa: F401  (the plan's names, re-exported for the engines)
     ARRIVE_GAP_M,
-    BODY_KINDS,
     ARRIVE_MIN_M,
     ARRIVE_TRIES,
     BAD_ACTOR_MODES,
+    BODY_KINDS,
     CONVERTERS,
     FAULT_SEED_KEY,
     KIND_OF,
