@@ -9,7 +9,7 @@ many runs end with a valid V (world.stallmetrics: every follower within 0.3 m of
 the followers farther than 0.1 m from their slot at the end, and the stalled robots.
 
     nice -n 19 python3 scripts/repeated_faults.py [--seeds 1,...,10] [--jobs 2]
-        [--control paper|robust] [--only NAME] [--out runs/repeated] [--table FILE]
+        [--control paper|robust] [--only NAME] [--out runs/repeated] [--table FILE] [--resume]
 
 `--control` is passed to `launcher simulate` only when given. Prints the table, writes it
 to --table (default OUT/table.md) and every run's numbers to OUT/results.json.
@@ -48,13 +48,16 @@ def command(name: str, seed: int, out: Path, control: str | None) -> list[str]:
             *([] if control is None else ["--control", control])]
 
 
-def one(job: tuple[str, int, Path, str | None]) -> dict[str, Any]:
-    name, seed, out, control = job
-    p = subprocess.run(command(name, seed, out, control), capture_output=True, text=True,
-                       cwd=ROOT)
-    if p.returncode != 0:
-        return {"scenario": name, "seed": seed, "error": p.stderr.strip()[-300:]}
-    s = json.loads((out / "summary.json").read_text())
+def one(job: tuple[str, int, Path, str | None, bool]) -> dict[str, Any]:
+    name, seed, out, control, resume = job
+    done = out / "summary.json"
+    if not (resume and done.exists() and json.loads(done.read_text()).get("steps")
+            == SCENARIOS[name][3]):
+        p = subprocess.run(command(name, seed, out, control), capture_output=True, text=True,
+                           cwd=ROOT)
+        if p.returncode != 0:
+            return {"scenario": name, "seed": seed, "error": p.stderr.strip()[-300:]}
+    s = json.loads(done.read_text())
     errs = [e for e in (s.get("slots") or {}).get("errors_m", {}).values() if e is not None]
     return {
         "scenario": name, "seed": seed,
@@ -111,11 +114,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", action="append", choices=sorted(SCENARIOS), default=None)
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "repeated")
     p.add_argument("--table", type=Path, default=None)
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the runs of OUT that finished (their summary.json)")
     args = p.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     names = args.only or list(SCENARIOS)
     tag = args.control or "default"
-    jobs = [(name, seed, args.out / tag / name / f"s{seed}", args.control)
+    jobs = [(name, seed, args.out / tag / name / f"s{seed}", args.control, args.resume)
             for name in names for seed in seeds]
     with Pool(max(1, args.jobs)) as pool:
         rows = list(pool.imap(one, jobs))
