@@ -150,7 +150,7 @@ def test_spawn_equals_simulate_with_sensor_and_wheel_faults(tmp_path: Path) -> N
     args = ["--n", "6", "--steps", "200", "--seed", "2", "--dropout", "0.15", "--scenario",
             str(scen)]
     sim = run("simulate", tmp_path / "sim", *args, record=True)
-    spa = run("spawn", tmp_path / "spawn", *args)
+    spa = run("spawn", tmp_path / "spawn", *args, record=True)
     assert sim["final_poses"] == spa["final_poses"]
     for key in ("body_faults", "mean_error_m", "min_separation_m", "final_targets"):
         assert sim[key] == spa[key], key
@@ -160,6 +160,9 @@ def test_spawn_equals_simulate_with_sensor_and_wheel_faults(tmp_path: Path) -> N
     from test_recording import events
 
     lines = [(k, e) for k, e in events(tmp_path / "sim" / "run.rrd") if e.startswith("fault ")]
+    spawned = [(k, e) for k, e in events(tmp_path / "spawn" / "run.rrd")
+               if e.startswith("fault ")]
+    assert sorted(spawned) == sorted(lines)  # the recorder process hears them on the bus
     assert [(k, e.split(" (")[0]) for k, e in lines] == [
         (0, "fault noise at step 0"), (0, "fault dropout at step 0"),
         (20, "fault bias robots [1, 3] at step 20"), (40, "fault actuation at step 40"),

@@ -73,6 +73,17 @@ def test_following_a_crashed_robot_is_not_a_v() -> None:
     assert not s["valid_v"]
 
 
+def test_a_still_follower_that_follows_nobody_is_stalled() -> None:
+    def outs(k: int) -> dict[int, dict[str, Any]]:
+        o = v_outs({0, 1, 2, 3})
+        o[3] = {**o[3], "bc": {**o[3]["bc"], "target": -1, "side": 0}}
+        return o
+
+    s = run_log(80, lambda k: v_poses(), outs)
+    assert s["v_problems"] == ["robot 3 follows nobody"] and "3" not in s["slots"]["errors_m"]
+    assert s["stalled"]["ids"] == [3] and s["stalled"]["robots"]["3"]["still"]
+
+
 def test_stall_window_and_leader_rules() -> None:
     """Only robots served the whole window are judged; a still leader is never stalled
     (it has no slot), a flipping one is."""

@@ -140,7 +140,7 @@ class RunLog:
         problems = metrics.v_problems(self.leader, self.targets, self.sides, judged)
         slots, off = stallmetrics.slot_report(judged, self.leader, self.targets, self.slot_err)
         stalled = stallmetrics.stall_report(self.stall, judged, self.leader,
-                                            {int(i) for i in slots["off_slot"]})
+                                            stallmetrics.not_at_slot(judged, self.leader, slots))
         return {
             "mean_error_m": metrics.tail_mean(self.mean_tracked),
             "convergence_step": metrics.convergence_step(self.mean_err),

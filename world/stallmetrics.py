@@ -14,7 +14,8 @@ follower's slot error for any stricter reading.
 
 Stalled (over the last STALL_WINDOW_S of the run, for the robots served at every tick of it):
 - still: a follower whose true position stayed within STALL_RADIUS_M of its mean position
-  over the window while it is not at its slot at the end (the leader has no slot: it is
+  over the window while it is not at its slot at the end (off it, following a robot that
+  is not running, or following nobody; the leader has no slot: it is
   never "still", a leader standing at its route's end is done, not stuck);
 - flipping: any robot whose commanded turn rate w changed sign between at least FLIP_SHARE
   of the consecutive ticks of the window, both sides at least FLIP_W_MIN in magnitude
@@ -92,6 +93,12 @@ def slot_report(judged: set[int], leader: int, targets: dict[int, int | None],
                             else f"robot {f} has no slot")
             off[str(f)] = None if not math.isfinite(e) else round(e, 6)
     return {"tolerance_m": AT_SLOT_M, "off_slot": off, "errors_m": errors}, problems
+
+
+def not_at_slot(judged: set[int], leader: int, slots: dict[str, Any]) -> set[int]:
+    """The judged followers not at a slot: those off it, and those that follow nobody."""
+    at = {int(i) for i, e in slots["errors_m"].items()} - {int(i) for i in slots["off_slot"]}
+    return judged - {leader} - at
 
 
 def stall_report(watch: StallWatch, judged: set[int], leader: int,
