@@ -217,11 +217,24 @@ def test_status_bounds_are_the_decoders(event: str, f: Field) -> None:
 
 def test_fault_event_kinds_are_the_fault_runners() -> None:
     """Every event kind world.faults can produce is one decode_status accepts."""
-    from model.faultplan import KINDS, Drop, FaultPlan, Latency, Noise, Partition, Pause
+    from model.faultplan import (
+        KINDS,
+        Actuation,
+        Bias,
+        Drop,
+        Dropout,
+        FaultPlan,
+        Latency,
+        Noise,
+        Partition,
+        Pause,
+    )
     from world.faults import _actions
 
     plan = FaultPlan((Pause(1, (1,), until=2), Drop(1, 0.1, until=2), Latency(1, 1, until=2),
-                      Partition(1, ((0,), (1,)), until=2), Noise(1, 0.1, until=2)))
+                      Partition(1, ((0,), (1,)), until=2), Noise(1, 0.1, until=2),
+                      Bias(1, 0.1, until=2), Dropout(1, 0.1, until=2),
+                      Actuation(1, 0.1, until=2)))
     kinds = set(KINDS) | {a.kind for a in _actions(plan)}
     assert kinds == set(schema.FAULT_EVENT_KINDS)
 
