@@ -8,9 +8,10 @@ the last scored tick, and the robot it follows is itself running (judged) at the
 AT_SLOT_M is one robot diameter (0.3 m): a robot kept off its slot by a body (a dead one, or
 a neighbour) is at least that far from it, while a follower still closing the last
 centimetres of a V that just formed is not flagged. The convergence threshold (0.1 m) would
-be stricter: it turns `valid_v` false in four golden runs that end a few seconds after
-forming (docs/outputs.md), so it is not the default; `slots.errors_m` lists every judged
-follower's slot error for any stricter reading.
+be stricter: it turns `valid_v` false in six golden runs (n5, n11-drop-kill and
+n9-noise-filter, both engines: followers 0.10-0.30 m off at runs that end a few seconds
+after forming), so it is not the default; `slots.errors_m` lists every judged follower's
+slot error for any stricter reading.
 
 Stalled (over the last STALL_WINDOW_S of the run, for the robots served at every tick of it):
 - still: a follower whose true position stayed within STALL_RADIUS_M of its mean position
