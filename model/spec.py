@@ -70,6 +70,11 @@ class ProcessSpec:
 
     zygote: bool = True  # fork robots from a preloaded server (False: one exec each)
     noop: bool = False  # robots answer with a canned outbox (the messaging ceiling)
+    # world shards (docs/scaling.md): K world processes, each owning a region of the plane
+    shards: int = 1  # 1: one world process
+    shard_cell_m: float = 10.0  # side of the grid cells that are assigned to shards (m)
+    rebalance_every: int = 50  # ticks between re-cuts of the cells by robot counts (0: never)
+    shard_blocks: int = 1  # runs of cells per shard, dealt round robin (1: contiguous regions)
 
 
 @dataclass(frozen=True)
@@ -109,6 +114,7 @@ class RunSpec:
         if ib is not None and any(not 0 <= i < self.n for i in ib):
             raise SpecError(f"record.inboxes must be robot ids in [0, {self.n - 1}], got "
                             f"{list(ib)}")
+        _check_shards(self)
         try:
             self.faults.check(self.n, self.steps)
         except FaultError as exc:
@@ -221,6 +227,28 @@ def _as_str(name: str, v: Any) -> str:
     return v
 
 
+MAX_SHARDS = 64
+SHARD_INTS = ("shards", "rebalance_every", "shard_blocks")
+
+
+def _check_shards(spec: RunSpec) -> None:
+    """processes.shards and its rule (docs/scaling.md); what shards cannot reproduce yet."""
+    p = spec.processes
+    _int_in("processes.shards", p.shards, 1, MAX_SHARDS)
+    _int_in("processes.rebalance_every", p.rebalance_every, 0, None)
+    _int_in("processes.shard_blocks", p.shard_blocks, 1, 1000)
+    if not (_finite(p.shard_cell_m) and 0.05 <= p.shard_cell_m <= 1e4):
+        raise SpecError(f"processes.shard_cell_m must be in [0.05, 10000] m, got "
+                        f"{p.shard_cell_m!r}")
+    if p.shards == 1:
+        return
+    if spec.clock.rate_hz is not None:
+        raise SpecError("processes.shards > 1 runs in lockstep only (no clock.rate_hz)")
+    if spec.faults.has("noise"):
+        raise SpecError("processes.shards > 1 cannot reproduce sensor noise yet (its stream "
+                        "is drawn over all pairs in one order; docs/scaling.md)")
+
+
 def _listify(d: dict[str, Any]) -> dict[str, Any]:
     return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
 
@@ -248,6 +276,8 @@ def _section(name: str, cls: type, d: Any) -> Any:
                 raise SpecError(f"{where} must be true or false, got {v!r}")
         elif isinstance(default, str):
             v = _as_str(where, v)
+        elif isinstance(default, int) and key in SHARD_INTS:
+            v = _as_int(where, v)
         elif key in ("fixed_gains", "inboxes"):
             if v is not None:
                 if not isinstance(v, list) or any(type(x) not in (int, float) for x in v):

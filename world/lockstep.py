@@ -213,6 +213,11 @@ class Liveness:
             return self.ups.get(rid, 0)
 
 
+def new_world(spec: RunSpec, cls: type[World] = World) -> World:
+    """The run's World at tick 0 (one world, or a shard's replica: world/sharding.py)."""
+    return cls(WorldConfig(n_robots=spec.n, dt_s=DT_S), spec.seed, spec.faults.late_ids())
+
+
 class TickLoop:
     """One run's world, fault runner and scoring, stepped one tick at a time by an engine.
 
@@ -222,8 +227,7 @@ class TickLoop:
     def __init__(self, spec: RunSpec, out: Path | None, mode: str) -> None:
         self.spec, self.out, self.mode = spec, out, mode
         self.plan = spec.faults
-        self.world = World(WorldConfig(n_robots=spec.n, dt_s=DT_S), spec.seed,
-                           self.plan.late_ids())
+        self.world = new_world(spec)
         self.runner = FaultRunner(self.plan, self.world, spec.seed, LEADER_ID)
         self.trace = faultmetrics.LeaderTrace(self.world.cfg.sensor.range_m)
         self.log = RunLog(out, spec.n, LEADER_ID, L_D_M, spec.control.behaviour)
@@ -236,7 +240,10 @@ class TickLoop:
         for ev in self.runner.begin_tick(k):
             ex.on_fault(k, ev)
         alive = sorted(set(self.runner.stepped) & ex.live())
-        outs = ex.exchange(k, self.world.inbox_bytes(alive))
+        # world shards (world/node.py ShardExchange) build the inboxes themselves
+        remote = getattr(ex, "remote_inboxes", False)
+        outs = ex.exchange(k, dict.fromkeys(alive, b"") if remote
+                           else self.world.inbox_bytes(alive))
         w = self.world
         err = self.log.record(k, w.poses, outs, w.present)
         if self.plan:
