@@ -23,10 +23,10 @@ PASSWORD_BYTES = 24  # 192 bits, url-safe text (no ':', which separates user and
 
 
 class RunCredentials:
-    def __init__(self, run: str, n: int) -> None:
+    def __init__(self, run: str, n: int, shards: int = 1) -> None:
         sweep_stale()
         self.dir = Path(tempfile.mkdtemp(prefix=f"bso-{run}-p{os.getpid()}-"))  # mode 0700
-        self.passwords = {who: secrets.token_urlsafe(PASSWORD_BYTES) for who in roster(n)}
+        self.passwords = {who: secrets.token_urlsafe(PASSWORD_BYTES) for who in roster(n, shards)}
         self.users_file = write_private(self.dir / "users.txt", "".join(
             f"{who}:{pw}\n" for who, pw in self.passwords.items()))
         self.files: dict[str, Path] = {}

@@ -131,7 +131,9 @@ SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route"
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
-                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"))
+                ("rate", "--rate"), ("noop", "--noop"), ("no_zygote", "--no-zygote"),
+                ("shards", "--shards"), ("shard_cell", "--shard-cell"),
+                ("rebalance_every", "--rebalance-every"), ("shard_blocks", "--shard-blocks"))
 
 
 def _fail(message: str) -> None:
@@ -170,11 +172,55 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
         return RunSpec(n=n, steps=steps, seed=1 if args.seed is None else args.seed,
                        route=args.route or "straight", control=control, faults=plan,
                        clock=ClockSpec(getattr(args, "rate", None)), record=record,
-                       processes=ProcessSpec(not getattr(args, "no_zygote", False),
-                                             getattr(args, "noop", False))).check()
+                       processes=_shard_processes(args, ProcessSpec(
+                           not getattr(args, "no_zygote", False),
+                           getattr(args, "noop", False)))).check()
     except (FaultError, SpecError) as exc:
         _fail(str(exc))
     raise AssertionError("unreachable")
+
+
+# -- world shards (docs/scaling.md) ----------------------------------------------------------
+def _add_shard_options(p: argparse.ArgumentParser) -> None:
+    from model.spec import MAX_SHARDS
+
+    g = p.add_argument_group("world shards (docs/scaling.md)")
+    g.add_argument("--shards", type=_positive_int("--shards", 1, MAX_SHARDS), default=None,
+                   metavar="K", help="K world processes, each owning a region of the plane "
+                   "(default 1: one world; lockstep only)")
+    g.add_argument("--shard-cell", type=_float_in("--shard-cell", 0.05, 1e4, "in [0.05, 1e4]"),
+                   default=None, metavar="M", help="side of the cells dealt to shards (default "
+                   "10 m, the sensor range)")
+    g.add_argument("--rebalance-every", type=_positive_int("--rebalance-every", 0),
+                   default=None, metavar="T", help="re-cut the cells by robot counts every T "
+                   "ticks (default 50; 0: never)")
+    g.add_argument("--shard-blocks", type=_positive_int("--shard-blocks", 1, 1000),
+                   default=None, metavar="B", help="runs of cells per shard, dealt round robin "
+                   "(default 1: one contiguous region each)")
+
+
+def _shard_processes(args: argparse.Namespace, p: ProcessSpec) -> ProcessSpec:
+    import dataclasses
+
+    given = {f: getattr(args, a, None) for f, a in (
+        ("shards", "shards"), ("shard_cell_m", "shard_cell"),
+        ("rebalance_every", "rebalance_every"), ("shard_blocks", "shard_blocks"))}
+    return dataclasses.replace(p, **{f: v for f, v in given.items() if v is not None})
+
+
+def cmd_shard(args: argparse.Namespace) -> int:
+    """One world shard alone, on a router, for a run spread over machines."""
+    from world import shard
+
+    _check_transport(args, *([args.connect] if args.connect else []))
+    try:
+        spec = RunSpec.load(args.spec)
+    except SpecError as exc:
+        _fail(str(exc))
+    if not 0 <= args.shard < spec.processes.shards:
+        _fail(f"--shard: shard {args.shard} is not in this run (0..{spec.processes.shards - 1})")
+    return shard.main(["--spec", str(args.spec), "--run", args.run, "--shard", str(args.shard),
+                       *_bus_args(args, f"shard-{args.shard}")])
 
 
 def out_dir(args: argparse.Namespace, command: str, spec: RunSpec) -> Path:
@@ -453,7 +499,7 @@ def cmd_pki(args: argparse.Namespace) -> int:
     if (args.dir / "ca.key").exists() or (args.dir.exists() and not args.dir.is_dir()):
         _fail(f"{args.dir} already holds a PKI (or is a file): choose a new folder")
     try:
-        made = make_pki(args.dir, args.n, dict(args.host))
+        made = make_pki(args.dir, args.n, dict(args.host), args.shards)
     except OSError as exc:
         _fail(f"{args.dir}: {exc.strerror or exc}")
     print(f"launcher: CA and {len(made)} certificates in {args.dir}/ (ca.key stays here)")
@@ -481,7 +527,8 @@ def cmd_router(args: argparse.Namespace) -> int:
             tls = tls_files(args.pki, f"router-{args.name}")
         except (SpecError, FileNotFoundError) as exc:
             _fail(str(exc))
-        acl = acl_config(args.run, roster(spec.n), routers_in(args.pki), by="cert_common_names")
+        acl = acl_config(args.run, roster(spec.n, spec.processes.shards), routers_in(args.pki),
+                         by="cert_common_names", shards=spec.processes.shards)
         security = RouterSecurity(acl=acl, tls=tls)
     stop = stop_event()
     s = open_session(router_config(args.listen, args.connect, security))
@@ -658,6 +705,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--no-zygote", action="store_true",
                     help="start each robot with its own interpreter instead of forking it "
                     "from the preloaded fork server (slower start, more memory)")
+    _add_shard_options(sp)
     sp.set_defaults(func=cmd_spawn)
     wo = sub.add_parser("world", help="the world process alone, connected to a router")
     _add_run_options(wo, default_n=21, default_steps=600)
@@ -667,7 +715,15 @@ def build_parser() -> argparse.ArgumentParser:
     wo.add_argument("--ready-timeout", type=_positive_float("--ready-timeout"), default=60.0)
     wo.add_argument("--wait-recorder", action="store_true",
                     help="start ticking only once `launcher record` is on the bus")
+    _add_shard_options(wo)
     wo.set_defaults(func=cmd_world)
+    sh = sub.add_parser("shard", help="one world shard alone, connected to a router "
+                        "(a run with --shards K across machines)")
+    sh.add_argument("--shard", type=_positive_int("--shard", 0), required=True, metavar="S")
+    sh.add_argument("--spec", type=Path, required=True, metavar="FILE",
+                    help="the run's spec.json (written by `launcher world` in its --out)")
+    _add_bus_options(sh)
+    sh.set_defaults(func=cmd_shard)
     rc = sub.add_parser("record", help="the recorder alone, connected to a router: writes "
                         "DIR/run.rrd of a `launcher world` run")
     _add_run_options(rc, default_n=21, default_steps=600)
@@ -708,6 +764,8 @@ def build_parser() -> argparse.ArgumentParser:
     pk.add_argument("--host", action="append", default=[], type=_host, required=True,
                     metavar="NAME=ADDR", help="a host whose router gets a certificate "
                     "(repeatable), ADDR as the others reach it")
+    pk.add_argument("--shards", type=_positive_int("--shards", 1, 64), default=1, metavar="K",
+                    help="certificates for K world shards too (shard-0..K-1)")
     pk.set_defaults(func=cmd_pki)
     rt.set_defaults(func=cmd_router)
     vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")

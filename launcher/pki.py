@@ -62,7 +62,7 @@ def _cert(cn: str, key, issuer, ca_key, ca: bool, sans: list[str]):  # type: ign
     return b.sign(ca_key, hashes.SHA256())
 
 
-def make_pki(out: Path, n: int, hosts: dict[str, str]) -> list[str]:
+def make_pki(out: Path, n: int, hosts: dict[str, str], shards: int = 1) -> list[str]:
     """Write the CA and the certificates of a run of n robots whose routers run on `hosts`
     (name -> address) into `out` (made, mode 0700; it must not hold a PKI already).
     Returns the identities made."""
@@ -77,7 +77,7 @@ def make_pki(out: Path, n: int, hosts: dict[str, str]) -> list[str]:
     (out / "ca.pem").write_bytes(ca.public_bytes(serialization.Encoding.PEM))
     made = []
     for who, sans in [*((f"router-{h}", [a, "localhost", "127.0.0.1"])
-                        for h, a in hosts.items()), *((w, []) for w in roster(n))]:
+                        for h, a in hosts.items()), *((w, []) for w in roster(n, shards))]:
         key = ec.generate_private_key(ec.SECP256R1())
         write_private(out / f"{who}.key", _key_pem(key))
         cert = _cert(who, key, ca.subject, ca_key, False, sans)

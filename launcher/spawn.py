@@ -195,7 +195,7 @@ class Supervisor:
         self.spec_path = cfg.out / "spec.json"
         self.progress: dict[str, Any] | None = None  # the world's last progress status
         self.failed: str | None = None  # the world's "failed" reason
-        self.creds = RunCredentials(self.run_id, cfg.spec.n)
+        self.creds = RunCredentials(self.run_id, cfg.spec.n, cfg.spec.processes.shards)
 
     def to(self, phase: Phase) -> None:
         self.phase = next_phase(self.phase, phase)
@@ -246,6 +246,9 @@ class Supervisor:
         # end faults
         if spec.record.enabled:
             self._start_recorder()
+        for s in range(spec.processes.shards if spec.processes.shards > 1 else 0):
+            self._start("shard", s, ["world.shard", *self._common_args(access.shard_user(s)),
+                                     "--shard", str(s), "--parent-pid", str(os.getpid())])
         robot_args = {i: ["--id", str(i), *self._common_args(access.robot_user(i))]
                       for i in range(spec.n)}
         self.robot_args = robot_args
@@ -287,9 +290,10 @@ class Supervisor:
             if rc is None or ch.machine.state is ChildState.EXITED:
                 continue
             ch.on(ChildEvent.EXIT)
-            if ch.machine.exit_expected or rc == 0 or ch.role not in ("robot", "recorder"):
+            if ch.machine.exit_expected or rc == 0 or ch.role not in ("robot", "recorder",
+                                                                      "shard"):
                 continue
-            who = f"robot {ch.rid}" if ch.role == "robot" else ch.role
+            who = f"{ch.role} {ch.rid}" if ch.role in ("robot", "shard") else ch.role
             how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
             msg = f"{who} (pid {ch.proc.pid}) ended during the run with {how}"
             if msg not in self.unexpected:
@@ -424,7 +428,8 @@ def spawn(cfg: SpawnConfig) -> int:
     cfg.out.mkdir(parents=True, exist_ok=True)
     spec.save(sup.spec_path)
     acl = None if os.environ.get(ACL_ENV) == "off" else \
-        access.acl_config(sup.run_id, access.roster(spec.n))
+        access.acl_config(sup.run_id, access.roster(spec.n, spec.processes.shards),
+                          shards=spec.processes.shards)
     try:
         router = open_session(router_config(
             security=RouterSecurity(users_file=sup.creds.users_file, acl=acl)))
@@ -568,6 +573,10 @@ def _verdict(sup: Supervisor, cfg: SpawnConfig, summary: dict[str, Any],
         return 130, f"interrupted (Ctrl-C) at step {steps} of {want}"
     if sup.failed is not None:
         return 1, f"the run did not start: {sup.failed}"
+    failure = summary.get("shard_failure")
+    if isinstance(failure, dict):  # world shards: one died or went silent (docs/scaling.md)
+        return 1, (f"shard {failure.get('shards')} failed at step {failure.get('tick')} of "
+                   f"{want} ({failure.get('reason')}); the run ended there")
     if world_rc != 0:
         how = "did not end" if world_rc is None else (
             f"was killed by signal {-world_rc}" if world_rc < 0 else f"exited with {world_rc}")

@@ -16,6 +16,9 @@ session (the launcher in `launcher spawn`) is local and not filtered.
 |  |  |  |  | alive/recorder |
 | recorder | - | world/tick, world/status | alive/recorder | alive/** |
 | badactor | - | world/status | - | - |
+| shard-s | robot/*/in, shard/*/from/s, | robot/*/out, world/shards, | alive/shard/s | |
+|  | shard/s/report | shard/s/from/*, world/status |  | alive/robot/*, alive/world |
+| world, shards > 1 | + world/shards | + shard/*/report | | + alive/shard/* |
 | router-<host> | everything under bso/R/**, both ways (router to router) | | | |
 
 Pure: dictionaries in, dictionaries out (wire/zsession.py puts them in a zenoh.Config).
@@ -37,9 +40,15 @@ def robot_user(rid: int) -> str:
     return f"robot-{rid}"
 
 
-def roster(n: int) -> list[str]:
-    """Every process identity of a run of n robots (routers apart)."""
-    return [WORLD, RECORDER, BADACTOR, *(robot_user(i) for i in range(n))]
+def shard_user(sid: int) -> str:
+    return f"shard-{sid}"
+
+
+def roster(n: int, shards: int = 1) -> list[str]:
+    """Every process identity of a run of n robots (routers apart); with world shards
+    (shards > 1) one identity per shard too."""
+    return [WORLD, RECORDER, BADACTOR, *(robot_user(i) for i in range(n)),
+            *(shard_user(s) for s in range(shards if shards > 1 else 0))]
 
 
 @dataclass(frozen=True)
@@ -53,8 +62,24 @@ class Rights:
     alive_sub: tuple[str, ...] = ()
 
 
-def rights(run: str, who: str) -> Rights:
-    """The rights of identity `who` in run `run` (the table of the module docstring)."""
+def rights(run: str, who: str, shards: int = 1) -> Rights:
+    """The rights of identity `who` in run `run` (the table of the module docstring);
+    `shards` > 1: a run with world shards (the world coordinates them)."""
+    if who.startswith("shard-"):
+        s = int(who.removeprefix("shard-"))
+        return Rights(put=(keys.all_robot_in(run), keys.shard_halo(run, "*", s),
+                           keys.shard_report(run, s)),
+                      put_match=(keys.all_robot_in(run), keys.all_shard_halos(run),
+                                 keys.all_shard_reports(run)),
+                      sub=(keys.all_robot_out(run), keys.shard_ctl(run),
+                           keys.shard_halos_to(run, s), keys.world_status(run)),
+                      token=(keys.alive_shard(run, s),),
+                      alive_sub=(keys.all_alive_robots(run), keys.alive_world(run)))
+    if who == WORLD and shards > 1:
+        base = rights(run, who)
+        return Rights(put=(*base.put, keys.shard_ctl(run)), put_match=(
+            *base.put, keys.shard_ctl(run)), sub=(*base.sub, keys.all_shard_reports(run)),
+            token=base.token, alive_sub=(*base.alive_sub, keys.all_alive_shards(run)))
     if who.startswith("robot-"):
         i = int(who.removeprefix("robot-"))
         return Rights(put=(keys.robot_out(run, i),), put_match=(keys.all_robot_out(run),),
@@ -98,7 +123,7 @@ def _rules(rid: str, r: Rights) -> list[dict[str, Any]]:
 
 
 def acl_config(run: str, identities: list[str], routers: list[str] | tuple[str, ...] = (), *,
-               by: str = "usernames") -> dict[str, Any]:
+               by: str = "usernames", shards: int = 1) -> dict[str, Any]:
     """The router's `access_control` for run `run`: default deny; each identity (subject
     matched `by` "usernames" or "cert_common_names") gets exactly its rights; `routers`
     (the other hosts' routers) may carry everything of the run, both ways, and nothing of
@@ -114,7 +139,7 @@ def acl_config(run: str, identities: list[str], routers: list[str] | tuple[str, 
                      "flows": ["ingress", "egress"], "permission": "allow",
                      "key_exprs": [f"{keys.PREFIX}/{run}/**"]}]
         else:
-            mine = _rules(who, rights(run, who))
+            mine = _rules(who, rights(run, who, shards))
         rules += mine
         policies.append({"rules": [r["id"] for r in mine], "subjects": [sid]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,

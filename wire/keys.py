@@ -7,6 +7,11 @@
     bso/R/alive/robot/<id>   liveliness token of robot process <id>
     bso/R/alive/world        liveliness token of the world process
     bso/R/alive/recorder     liveliness token of the recorder process (world.recorder)
+  world shards (docs/scaling.md), only in a run with processes.shards > 1:
+    bso/R/world/shards       world (the coordinator) -> shards: tick k's control message
+    bso/R/shard/<t>/from/<s> shard <s> -> shard <t>: the halo (and handovers) for tick k + 1
+    bso/R/shard/<s>/report   shard <s> -> world: its robots' outboxes and what they heard
+    bso/R/alive/shard/<s>    liveliness token of shard process <s>
 """
 
 from __future__ import annotations
@@ -65,6 +70,50 @@ def alive_recorder(run: str) -> str:
 
 def all_alive(run: str) -> str:
     return f"{PREFIX}/{run}/alive/**"
+
+
+def shard_ctl(run: str) -> str:
+    return f"{PREFIX}/{run}/world/shards"
+
+
+def shard_halo(run: str, to: int | str, frm: int) -> str:
+    return f"{PREFIX}/{run}/shard/{to}/from/{frm}"
+
+
+def shard_halos_to(run: str, to: int) -> str:
+    return f"{PREFIX}/{run}/shard/{to}/from/*"
+
+
+def all_shard_halos(run: str) -> str:
+    return f"{PREFIX}/{run}/shard/*/from/*"
+
+
+def shard_report(run: str, sid: int) -> str:
+    return f"{PREFIX}/{run}/shard/{sid}/report"
+
+
+def all_shard_reports(run: str) -> str:
+    return f"{PREFIX}/{run}/shard/*/report"
+
+
+def alive_shard(run: str, sid: int) -> str:
+    return f"{PREFIX}/{run}/alive/shard/{sid}"
+
+
+def all_alive_shards(run: str) -> str:
+    return f"{PREFIX}/{run}/alive/shard/*"
+
+
+def shard_id_of(key: str, run: str | None = None) -> int | None:
+    """The <s> of bso/R/shard/<s>/... or bso/R/alive/shard/<s> (canonical digits only)."""
+    parts = key.split("/")
+    if len(parts) < 4 or parts[0] != PREFIX or (run is not None and parts[1] != run):
+        return None
+    text = parts[3] if parts[2] == "shard" else (
+        parts[4] if parts[2] == "alive" and len(parts) == 5 and parts[3] == "shard" else "")
+    if not text.isdigit() or str(int(text)) != text:
+        return None
+    return int(text)
 
 
 def robot_id_of(key: str, run: str | None = None) -> int | None:

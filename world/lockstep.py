@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from model.geometry import L_D_M
 from model.kinematics import DT_S
@@ -213,7 +213,10 @@ class Liveness:
             return self.ups.get(rid, 0)
 
 
-def new_world(spec: RunSpec, cls: type[World] = World) -> World:
+W = TypeVar("W", bound=World)
+
+
+def new_world(spec: RunSpec, cls: type[W] = World) -> W:  # type: ignore[assignment]
     """The run's World at tick 0 (one world, or a shard's replica: world/sharding.py)."""
     return cls(WorldConfig(n_robots=spec.n, dt_s=DT_S), spec.seed, spec.faults.late_ids())
 
@@ -227,7 +230,7 @@ class TickLoop:
     def __init__(self, spec: RunSpec, out: Path | None, mode: str) -> None:
         self.spec, self.out, self.mode = spec, out, mode
         self.plan = spec.faults
-        self.world = new_world(spec)
+        self.world: World = new_world(spec)
         self.runner = FaultRunner(self.plan, self.world, spec.seed, LEADER_ID)
         self.trace = faultmetrics.LeaderTrace(self.world.cfg.sensor.range_m)
         self.log = RunLog(out, spec.n, LEADER_ID, L_D_M, spec.control.behaviour)

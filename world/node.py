@@ -24,13 +24,13 @@ import json
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from model.spec import RunSpec
 from wire import keys
-from wire.messages import outbox_rows, truth_message
+from wire.messages import WireError, outbox_rows, truth_message
 from wire.proc import die_with_parent, stop_event
 from wire.status import encode_status
 from wire.zsession import add_bus_arguments, add_spec_argument, check_bus_arguments, load_spec
@@ -182,6 +182,118 @@ class BusExchange:
                 pass
 
 
+REPORT_DEADLINE_S = 60.0  # shards: a tick's reports from every shard, or the run ends
+DOWN_GRACE_S = 1.0  # a shard's token gone: this long for a report already sent
+
+
+class ShardFailureError(RuntimeError):
+    """A shard died or went silent: the run ends at this tick (summary `shard_failure`)."""
+
+
+class ShardExchange(BusExchange):
+    """The coordinator's Exchange with world shards (docs/scaling.md): tick k's control
+    message out, the K shards' reports back, put together as one world's outboxes by
+    world/sharding.py's `Coordinator`. Liveness, faults and the launcher's pipe are the
+    one world's (BusExchange)."""
+
+    remote_inboxes = True  # the shards build the inboxes (world/lockstep.py TickLoop.step)
+
+    def __init__(self, cfg: WorldNodeConfig, session: Any, world: Any, stop: Any,
+                 status: Any) -> None:
+        import zenoh
+
+        from world.sharding import Coordinator
+
+        super().__init__(cfg, session, [], stop, status)
+        self.k = cfg.spec.processes.shards
+        self.coord = Coordinator(cfg.spec, world)
+        self.cond = threading.Condition()
+        self.reports: dict[int, dict[int, dict[str, Any]]] = {}
+        self.shards_up: set[int] = set()
+        self.shards_seen: set[int] = set()
+        self.bad_reports = 0
+        self.failure: dict[str, Any] | None = None
+        self.ctl_pub = session.declare_publisher(keys.shard_ctl(cfg.run),
+                                                 congestion_control=zenoh.CongestionControl.BLOCK)
+
+    def on_report(self, key: str, data: bytes) -> None:
+        from wire.shardmsg import decode_shard
+
+        try:
+            rep = decode_shard(data, "report")
+            if keys.shard_id_of(key, self.cfg.run) != rep["from"] or not 0 <= rep["from"] < self.k:
+                raise WireError("report on a foreign key")
+        except WireError:
+            with self.cond:
+                self.bad_reports += 1
+            return
+        with self.cond:
+            self.reports.setdefault(rep["tick"], {})[rep["from"]] = rep
+            self.cond.notify_all()
+
+    def on_shard_token(self, key: str, put: bool) -> None:
+        sid = keys.shard_id_of(key, self.cfg.run)
+        if sid is None or not 0 <= sid < self.k:
+            return
+        with self.cond:
+            if put:
+                self.shards_up.add(sid)
+                self.shards_seen.add(sid)
+            else:
+                self.shards_up.discard(sid)
+            self.cond.notify_all()
+
+    def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Outbox]:
+        from wire.messages import decode_outbox
+        from wire.shardmsg import encode_shard
+
+        ctl = self.coord.control(tick, set(inboxes))
+        self.ctl_pub.put(encode_shard("ctl", ctl))
+        deadline = time.monotonic() + REPORT_DEADLINE_S
+        down_since: float | None = None
+        with self.cond:
+            while len(self.reports.get(tick, {})) < self.k:
+                down = sorted(self.shards_seen - self.shards_up)
+                now = time.monotonic()
+                if down and down_since is None:  # its last report may still be on its way
+                    down_since = now
+                left = deadline - now
+                if (down_since is not None and now - down_since > DOWN_GRACE_S) \
+                        or left <= 0 or self.stop.is_set():
+                    missing = sorted(set(range(self.k)) - set(self.reports.get(tick, {})))
+                    why = "stopped" if self.stop.is_set() and not down else (
+                        "its process left the bus" if down else
+                        f"no report in {REPORT_DEADLINE_S:.0f} s")
+                    self.failure = {"tick": tick, "shards": down or missing, "reason": why}
+                    raise ShardFailureError(f"shard {(down or missing)} at tick {tick}: {why}")
+                self.cond.wait(timeout=min(left, 0.05))
+            reports = self.reports.pop(tick)
+
+        def decode(data: bytes, i: int) -> Outbox:
+            return decode_outbox(data, expect_id=i)
+
+        outs = self.coord.assemble(tick, reports, decode)
+        tot = self.coord.counters_total()
+        for name in ("sent", "delivered", "late", "invalid", "duplicate", "missed",
+                     "late_ticks"):
+            setattr(self.counters, name, int(tot.get(name, 0)))
+        self.counters.invalid_reasons = dict(tot.get("invalid_reasons", {}))
+        return outs
+
+    def messages(self) -> dict[str, Any]:
+        d = asdict(self.counters)
+        d["invalid"] += self.bad_reports
+        d["late_ticks"] = int(self.coord.counters_total().get("late_ticks", 0))
+        return d
+
+    def undeclare(self) -> None:
+        super().undeclare()
+        try:
+            self.ctl_pub.undeclare()
+        except Exception:  # noqa: BLE001
+            pass
+
+
 class TruthSink:
     """A tick's ground truth on world/tick, for the recorder and observers."""
 
@@ -212,11 +324,21 @@ def run(cfg: WorldNodeConfig) -> int:
     def status(event: str, **extra: Any) -> None:
         status_pub.put(encode_status(event, **extra))
 
-    ex = BusExchange(cfg, session, loop.world.ids, stop, status)
+    sharded = spec.processes.shards > 1
+    ex = ShardExchange(cfg, session, loop.world, stop, status) if sharded \
+        else BusExchange(cfg, session, loop.world.ids, stop, status)
     truth_pub = session.declare_publisher(keys.world_tick(cfg.run), congestion_control=block)
-    subs = [
-        session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
-            str(s.key_expr), s.payload.to_bytes())),
+    if isinstance(ex, ShardExchange):
+        sx = ex
+        subs = [session.declare_subscriber(keys.all_shard_reports(cfg.run), lambda s: sx.on_report(
+                    str(s.key_expr), s.payload.to_bytes())),
+                session.liveliness().declare_subscriber(
+                    keys.all_alive_shards(cfg.run), lambda s: sx.on_shard_token(
+                        str(s.key_expr), s.kind == zenoh.SampleKind.PUT), history=True)]
+    else:
+        subs = [session.declare_subscriber(keys.all_robot_out(cfg.run), lambda s: ex.on_outbox(
+            str(s.key_expr), s.payload.to_bytes()))]
+    subs += [
         session.liveliness().declare_subscriber(
             keys.all_alive_robots(cfg.run), lambda s: ex.liveness.on_sample(
                 str(s.key_expr), s.kind == zenoh.SampleKind.PUT, ex.tick_now), history=True),
@@ -249,10 +371,19 @@ def _wait_ready(cfg: WorldNodeConfig, ex: BusExchange, recorder_up: threading.Ev
     """Seconds until every robot (and the recorder) is on the bus; None: not in time."""
     t_start = time.monotonic()
     n = cfg.spec.n
-    while (len(ex.live()) < n or not recorder_up.is_set()) and not stop.is_set():
+
+    def shards_missing() -> list[int]:
+        if not isinstance(ex, ShardExchange):
+            return []
+        with ex.cond:
+            return sorted(set(range(ex.k)) - ex.shards_up)
+
+    while (len(ex.live()) < n or not recorder_up.is_set() or shards_missing()) \
+            and not stop.is_set():
         if time.monotonic() - t_start > cfg.ready_timeout_s:
             missing = sorted(set(range(n)) - ex.live())
-            who = f"robots {missing}" if missing else "the recorder"
+            who = f"robots {missing}" if missing else (
+                f"shards {shards_missing()}" if shards_missing() else "the recorder")
             print(f"world: {who} not up after {cfg.ready_timeout_s} s", file=sys.stderr)
             status("failed", reason=f"{who} not ready", missing=missing)
             return None
@@ -271,7 +402,11 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
         if stop.is_set():
             break
         ex.tick_now = k
-        err = loop.step(k, ex, sink)
+        try:
+            err = loop.step(k, ex, sink)
+        except ShardFailureError as exc:
+            print(f"world: {exc}; ending the run", file=sys.stderr)
+            break
         if k % STATUS_EVERY_TICKS == 0 or k == spec.steps - 1:
             wall = time.perf_counter() - t0
             status("progress", step=k + 1, steps=spec.steps, sim_time_s=loop.world.t_s,
@@ -282,10 +417,21 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
     done = loop.done
     with ex.liveness.lock:
         lv = list(ex.liveness.events)
+    extra: dict[str, Any] = {"messages": message_counts(ex.counters, ex.mail),
+                             "liveliness_events": lv}
+    if isinstance(ex, ShardExchange):  # world shards: docs/scaling.md
+        extra["messages"] = ex.messages()
+        extra["sharding"] = ex.coord.summary()
+        if ex.failure is not None:
+            extra["shard_failure"] = ex.failure
+        links = ex.coord.links_total()
+        if links is not None and loop.runner.links is not None:
+            loop.runner.links.counters.update(links)
     loop.summary({"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
-                  "ready_s": ready_s},
-                 {"messages": message_counts(ex.counters, ex.mail), "liveliness_events": lv})
+                  "ready_s": ready_s}, extra)
     status("done", steps=done, interrupted=done < spec.steps)
+    if isinstance(ex, ShardExchange) and ex.failure is not None:
+        return 3
     return 0 if done == spec.steps else 130
 
 
