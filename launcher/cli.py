@@ -194,9 +194,9 @@ def _add_shard_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rebalance-every", type=_positive_int("--rebalance-every", 0),
                    default=None, metavar="T", help="re-cut the cells by robot counts every T "
                    "ticks (default 50; 0: never)")
-    g.add_argument("--shard-blocks", type=_positive_int("--shard-blocks", 1, 1000),
+    g.add_argument("--shard-blocks", type=_positive_int("--shard-blocks", 0, 1000),
                    default=None, metavar="B", help="runs of cells per shard, dealt round robin "
-                   "(default 1: one contiguous region each)")
+                   "(default 1: one contiguous region each; 0: a checkerboard of cells)")
 
 
 def _shard_processes(args: argparse.Namespace, p: ProcessSpec) -> ProcessSpec:

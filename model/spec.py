@@ -74,7 +74,8 @@ class ProcessSpec:
     shards: int = 1  # 1: one world process
     shard_cell_m: float = 10.0  # side of the grid cells that are assigned to shards (m)
     rebalance_every: int = 50  # ticks between re-cuts of the cells by robot counts (0: never)
-    shard_blocks: int = 1  # runs of cells per shard, dealt round robin (1: contiguous regions)
+    shard_blocks: int = 1  # runs of cells per shard, dealt round robin (1: contiguous regions;
+    # 0: a checkerboard, cell (column + row) mod K, no cut by counts)
 
 
 @dataclass(frozen=True)
@@ -236,7 +237,7 @@ def _check_shards(spec: RunSpec) -> None:
     p = spec.processes
     _int_in("processes.shards", p.shards, 1, MAX_SHARDS)
     _int_in("processes.rebalance_every", p.rebalance_every, 0, None)
-    _int_in("processes.shard_blocks", p.shard_blocks, 1, 1000)
+    _int_in("processes.shard_blocks", p.shard_blocks, 0, 1000)
     if not (_finite(p.shard_cell_m) and 0.05 <= p.shard_cell_m <= 1e4):
         raise SpecError(f"processes.shard_cell_m must be in [0.05, 10000] m, got "
                         f"{p.shard_cell_m!r}")

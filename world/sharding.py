@@ -54,6 +54,7 @@ class ShardMap:
     axis: int  # 0: order by (column, row); 1: by (row, column)
     cuts: tuple[int, ...]  # R - 1 non-decreasing cell keys: run r = keys in [cuts[r-1], cuts[r])
     since: int = 0
+    checker: bool = False  # no cuts: cell (a, b) belongs to shard (a + b) mod K
 
     def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(primary, secondary) integer cell indices of points (M, 2)."""
@@ -70,6 +71,9 @@ class ShardMap:
 
     def owner(self, xy: np.ndarray) -> np.ndarray:
         """The shard owning each point's cell."""
+        if self.checker:
+            a, b = self.cells(xy)
+            return (a + b) % self.shards
         return self.runs_of(self.key(*self.cells(xy))) % self.shards
 
     def near(self, xy: np.ndarray, h: int) -> np.ndarray:
@@ -79,40 +83,60 @@ class ShardMap:
         out = np.zeros((len(a), k), dtype=bool)
         t = np.arange(k)
         for da in range(-h, h + 1):
-            lo = self.runs_of(self.key(a + da, b - h))
-            hi = self.runs_of(self.key(a + da, b + h))  # runs lo..hi meet this column's cells
+            if self.checker:  # cells of this column: shards (a + da + b - h .. + 2h) mod K
+                lo = a + da + b - h
+                hi = lo + 2 * h
+            else:
+                lo = self.runs_of(self.key(a + da, b - h))
+                hi = self.runs_of(self.key(a + da, b + h))  # runs lo..hi meet these cells
             width = (hi - lo)[:, None]
             out |= (width + 1 >= k) | (((t[None, :] - lo[:, None]) % k) <= width)
         return out
 
     def to_msg(self) -> dict[str, Any]:
         return {"shards": self.shards, "cell_m": self.cell_m, "axis": self.axis,
-                "cuts": list(self.cuts), "since": self.since}
+                "cuts": list(self.cuts), "since": self.since, "checker": self.checker}
 
     @staticmethod
     def from_msg(d: dict[str, Any]) -> ShardMap:
         cuts = tuple(int(c) for c in d["cuts"])
         m = ShardMap(int(d["shards"]), float(d["cell_m"]), int(d["axis"]), cuts,
-                     int(d["since"]))
+                     int(d["since"]), bool(d.get("checker", False)))
         if (m.shards < 1 or not m.cell_m > 0 or m.axis not in (0, 1)
                 or any(x > y for x, y in zip(cuts, cuts[1:], strict=False))):
             raise ValueError("not a shard map")
         return m
 
 
+REFINE_SHARE = 4  # a cell may hold at most 1/REFINE_SHARE of a run's robots...
+REFINE_LIMIT = 64  # ...down to cells of cell_m / REFINE_LIMIT
+
+
 def balanced_map(poses: np.ndarray, present: np.ndarray, shards: int, cell_m: float,
                  blocks: int = 1, since: int = 0) -> ShardMap:
-    """The rule's cut for these poses: K * blocks runs of about equal present robots."""
+    """The rule's cut for these poses: K * blocks runs of about equal present robots. A
+    cut never splits a cell, so where robots bunch up (a V of 51 in a few 10 m cells) the
+    cells are halved until none holds more than 1/REFINE_SHARE of a run's robots.
+    blocks = 0: the checkerboard, cell (a, b) to shard (a + b) mod K, whatever the poses."""
+    if blocks == 0:
+        return ShardMap(shards, cell_m, 0, (), since, checker=True)
     xy = poses[np.asarray(present, dtype=bool), :2]
     if len(xy) == 0:
         return ShardMap(shards, cell_m, 0, (), since)
     spread = xy.max(axis=0) - xy.min(axis=0)
     axis = 0 if spread[0] >= spread[1] else 1
-    probe = ShardMap(shards, cell_m, axis, (), since)
-    keys = np.sort(probe.key(*probe.cells(xy)))
     r = shards * blocks
+    cap = max(1, len(xy) // (r * REFINE_SHARE))
+    cell = cell_m
+    while True:
+        probe = ShardMap(shards, cell, axis, (), since)
+        keys = np.sort(probe.key(*probe.cells(xy)))
+        _, counts = np.unique(keys, return_counts=True)
+        if counts.max() <= cap or cell <= cell_m / REFINE_LIMIT:
+            break
+        cell /= 2.0
     cuts = tuple(int(keys[(i * len(keys)) // r]) for i in range(1, r))
-    return ShardMap(shards, cell_m, axis, cuts, since)
+    return ShardMap(shards, cell, axis, cuts, since)
 
 
 def max_delay_of(plan: FaultPlan) -> int:
@@ -173,8 +197,7 @@ class Shard:
         if plan.has("drop", "latency", "partition"):
             self.links = LinkModel(plan, spec.n, spec.seed)
             self.world.install_links(self.links)
-        self.h = halo_cells(spec.processes.shard_cell_m,
-                            reach_m(plan, self.world.cfg.sensor.range_m))
+        self.reach = reach_m(plan, self.world.cfg.sensor.range_m)
         self.maps: list[ShardMap] = []
         self.owned: set[int] = set()
         self.at = 0  # the tick being worked
@@ -283,7 +306,7 @@ class Shard:
         near = np.zeros((len(ids), self.k), dtype=bool)
         if len(ids):
             for m in self.maps_from(k + 1):
-                near |= m.near(w.poses[ids, :2], self.h)
+                near |= m.near(w.poses[ids, :2], halo_cells(m.cell_m, self.reach))
         for t in range(self.k):
             if t == self.sid:
                 continue
@@ -323,7 +346,7 @@ class Planner:
         """The map to send with tick k's control message, if any."""
         if k == 0:
             m = balanced_map(poses, present, self.k, self.cell_m, self.blocks, 0)
-        elif self.every and k % self.every == 0:
+        elif self.every and k % self.every == 0 and self.blocks > 0:
             m = balanced_map(poses, present, self.k, self.cell_m, self.blocks, k + self.lead)
             last = self.maps[-1]
             if (m.axis, m.cuts) == (last.axis, last.cuts):
