@@ -18,7 +18,8 @@ from typing import Any
 
 from wire.messages import SCHEMA_VERSION, WireError, _unpack, encode
 
-MAX_SHARD_BYTES = 64 << 20  # a report of every robot of N = 1000: ~0.4 MB
+MAX_SHARD_BYTES = 1 << 20  # the sessions' receive limit (wire/zsession.py): a report carries
+# ~0.3-0.4 KB per robot owned, so a shard may own up to ~2500 robots
 FIELDS = {
     "ctl": {"tick", "off"},
     "halo": {"tick", "from", "ids", "poses", "bc"},

@@ -39,6 +39,7 @@ from world.lockstep import Counters, Liveness, Mailbox, Outbox, TickLoop, messag
 
 LOCKSTEP_DEADLINE_S = 5.0  # lockstep: a live robot silent this long is skipped for the tick
 STATUS_EVERY_TICKS = 10
+CPU_WARM_TICKS = 10  # the world's CPU per tick (summary timing) is measured from here
 MIN_ANSWER_PERIODS = 0.5  # real time: the robots get at least this many periods to answer
 EXPRESS = False  # express=True costs ~100 us per put (no batching): N = 21 no-op 170 -> 250 t/s
 
@@ -398,9 +399,12 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
     """The run's ticks on the one loop; then summary.json and the world's "done"."""
     spec = cfg.spec
     t0 = time.perf_counter()
+    cpu0: tuple[int, float] | None = None  # (tick, process CPU s) from tick CPU_WARM_TICKS
     for k in range(spec.steps):
         if stop.is_set():
             break
+        if k == CPU_WARM_TICKS:
+            cpu0 = (k, time.process_time())
         ex.tick_now = k
         try:
             err = loop.step(k, ex, sink)
@@ -427,8 +431,11 @@ def _tick(cfg: WorldNodeConfig, loop: TickLoop, ex: BusExchange, sink: TruthSink
         links = ex.coord.links_total()
         if links is not None and loop.runner.links is not None:
             loop.runner.links.counters.update(links)
-    loop.summary({"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
-                  "ready_s": ready_s}, extra)
+    timing = {"steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall,
+              "ready_s": ready_s}
+    if cpu0 is not None and done > cpu0[0]:  # this process's CPU per tick, steady state
+        timing["cpu_ms_per_tick"] = 1000.0 * (time.process_time() - cpu0[1]) / (done - cpu0[0])
+    loop.summary(timing, extra)
     status("done", steps=done, interrupted=done < spec.steps)
     if isinstance(ex, ShardExchange) and ex.failure is not None:
         return 3

@@ -188,6 +188,7 @@ def run(a: argparse.Namespace) -> int:
 
     token = session.liveliness().declare_token(keys.alive_shard(run_id, sid))
     code = 0
+    halo_bytes = 0
     try:
         for k in range(spec.steps):
             got = inbound.wait(k, stop, a.wait_timeout)
@@ -200,7 +201,11 @@ def run(a: argparse.Namespace) -> int:
             ctl, halos = got
             halos_out, report = shard.tick(k, ctl, halos, answer)
             for t, h in halos_out.items():
-                halo_pubs[t].put(encode_shard("halo", h))
+                data = encode_shard("halo", h)
+                halo_bytes += len(data)
+                halo_pubs[t].put(data)
+            report["halo_bytes"] = halo_bytes
+            report["cpu_s"] = time.process_time()  # the whole process: Zenoh's threads too
             with mail.cond:
                 c = asdict(counters)
             c["invalid"] += inbound.bad

@@ -41,6 +41,7 @@ from world.faults import LinkModel
 from world.lockstep import new_world
 from world.world import World, WorldConfig
 
+CPU_WARM_TICKS = 10  # a shard's CPU per tick is measured from this tick on
 OFFSET = 1 << 30  # cell indices are clipped to +-(OFFSET - 1): keys fit in int64
 SPAN = 1 << 31
 
@@ -434,10 +435,15 @@ class Coordinator:
             for i, heard in zip(rep["in_ids"], rep["heard"], strict=True):
                 w.inbox_ids[i] = heard
             st = self.per_shard.setdefault(s, {"owned": [], "halo": []})
+            if k < CPU_WARM_TICKS:
+                st.pop("cpu", None)
             st["owned"].append(len(ids))
             st["halo"].append(rep["halo"])
             st.update({key: rep.get(key) for key in ("sent_rows", "handed_in", "counters",
-                                                  "links")})
+                                                      "links", "halo_bytes")})
+            if rep.get("cpu_s") is not None:  # process CPU, from tick CPU_WARM_TICKS on
+                st.setdefault("cpu", []).append((k, float(rep["cpu_s"])))
+                st["cpu"] = [st["cpu"][0], st["cpu"][-1]]
         self.checks["ownership_mismatch"] += int(((self.owner >= 0) & ~seen).sum())
         return dict(sorted(outs.items()))
 
@@ -465,10 +471,15 @@ class Coordinator:
         for s in range(self.k):
             st = self.per_shard.get(s, {"owned": [], "halo": []})
             o, h = st["owned"] or [0], st["halo"] or [0]
+            cpu = st.get("cpu") or []
+            ms = None
+            if len(cpu) == 2 and cpu[1][0] > cpu[0][0]:
+                ms = 1000.0 * (cpu[1][1] - cpu[0][1]) / (cpu[1][0] - cpu[0][0])
             per.append({"shard": s, "owned_mean": float(np.mean(o)), "owned_max": int(max(o)),
                         "halo_mean": float(np.mean(h)), "halo_max": int(max(h)),
                         "halo_rows_sent": st.get("sent_rows", 0),
-                        "handed_in": st.get("handed_in", 0)})
+                        "halo_bytes_sent": st.get("halo_bytes") or 0,
+                        "handed_in": st.get("handed_in", 0), "cpu_ms_per_tick": ms})
         return {"shards": self.k, "cell_m": p.shard_cell_m,
                 "rebalance_every": p.rebalance_every, "blocks": p.shard_blocks,
                 **self.planner.summary(), **self.checks, "per_shard": per}
