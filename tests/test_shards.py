@@ -143,6 +143,21 @@ def test_shards_with_faults_and_an_election_equal_one_world() -> None:
     assert sh["crossings"] > 0 and sh["pose_mismatch"] == 0
 
 
+def test_shards_with_arrivals_removals_pauses_and_restarts_equal_one_world() -> None:
+    """Robots set down mid-run (placed by the world, taken by whichever shard owns the
+    spot), a body removed, a pause, a crash and a restart, on a checkerboard of 0.5 m."""
+    from model.faultplan import Arrive, Pause, Restart
+
+    plan = FaultPlan((Arrive(step=40, ids=(19, 20)), Crash(step=60, ids=(5,), remove=True),
+                      Pause(step=70, ids=(7,), until=90), Crash(step=80, ids=(9,)),
+                      Restart(step=120, ids=(9,))))
+    spec = spec_for(21, 200, 4, faults=plan)
+    ref = run_inprocess(spec, None)
+    s, sh = run_sharded(sharded(spec, shards=3, shard_cell_m=0.5, shard_blocks=0))
+    assert s["final_poses"] == ref["final_poses"] and s["bodies"] == ref["bodies"]
+    assert sh["ownership_mismatch"] == 0 and sh["pose_mismatch"] == 0
+
+
 # -- real processes over Zenoh -----------------------------------------------------------------
 def spawn(out: Path, *args: str, timeout: float = 240) -> tuple[int, dict[str, Any], str]:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--quiet", "--out",
