@@ -30,6 +30,8 @@ from wire import access
 
 ACL_ENV = "BSO_BUS_ACL"  # "off": no access control (benchmarks only: docs/security.md)
 STOP_GRACE_S = 5.0
+READY_BASE_S, READY_PER_ROBOT_S = 30.0, 0.1  # the world waits this long for every process:
+# 500 robots forked on a loaded 2-core machine took over 30 s
 RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
 
 
@@ -222,7 +224,8 @@ class Supervisor:
     def start_all(self) -> None:
         c, spec = self.cfg, self.cfg.spec
         world = ["world.node", *self._common_args(access.WORLD), "--out", str(c.out),
-                 "--parent-pid", str(os.getpid())]
+                 "--parent-pid", str(os.getpid()), "--ready-timeout",
+                 str(READY_BASE_S + READY_PER_ROBOT_S * spec.n)]
         if spec.record.enabled:
             world += ["--wait-recorder"]
         # faults: the plan is in the spec; its process actions come back over a private pipe
