@@ -24,6 +24,7 @@ ALLOWED = {
 }
 # process adapters: the only modules that may touch the bus or the recording library
 ADAPTERS = {"wire/zsession.py", "agents/node.py", "agents/zygote.py", "world/node.py",
+            "world/shard.py",
             "world/recorder.py", "world/recording.py", "launcher/spawn.py", "launcher/cli.py",
             "launcher/badactor.py", "launcher/faultctl.py", "launcher/engine.py"}
 IO_LIBS = ("zenoh", "rerun")
