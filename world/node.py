@@ -263,7 +263,8 @@ class ShardExchange(BusExchange):
                         or left <= 0 or self.stop.is_set():
                     missing = sorted(set(range(self.k)) - set(self.reports.get(tick, {})))
                     why = "stopped" if self.stop.is_set() and not down else (
-                        "its process left the bus" if down else
+                        "its liveliness token went: the process ended or lost the bus"
+                        if down else
                         f"no report in {REPORT_DEADLINE_S:.0f} s")
                     self.failure = {"tick": tick, "shards": down or missing, "reason": why}
                     raise ShardFailureError(f"shard {(down or missing)} at tick {tick}: {why}")
