@@ -237,3 +237,23 @@ def test_a_killed_shard_ends_the_run_cleanly(tmp_path: Path) -> None:
     verify(out / "run.rrd")
     t, _ = scalars(out / "run.rrd", "/swarm/mean_error_m")
     assert len(t) and t.max() >= s["steps"] - 2
+
+
+def test_shard_messages_and_keys() -> None:
+    from wire import keys
+    from wire.messages import WireError
+    from wire.shardmsg import decode_shard, encode_shard
+
+    ctl = {"tick": 3, "off": [1, 2], "place": {"4": [1.0, 2.0, 0.5]}}
+    assert decode_shard(encode_shard("ctl", ctl), "ctl")["place"] == ctl["place"]
+    halo = {"tick": 4, "from": 1, "ids": [5], "poses": [[0.1, 0.2, 0.3]], "bc": [None]}
+    assert decode_shard(encode_shard("halo", halo), "halo")["poses"] == halo["poses"]
+    for data, kind in ((b"\x93junk", "ctl"), (encode_shard("ctl", ctl), "halo"),
+                       (encode_shard("halo", {**halo, "bc": []}), "halo"),
+                       (encode_shard("ctl", {**ctl, "tick": -1}), "ctl")):
+        with pytest.raises(WireError):
+            decode_shard(data, kind)
+    assert keys.shard_id_of(keys.shard_halo("R", 2, 0), "R") == 2
+    assert keys.shard_id_of(keys.alive_shard("R", 3), "R") == 3
+    assert keys.shard_id_of("bso/R/shard/03/report") is None
+    assert keys.robot_id_of(keys.alive_shard("R", 3)) is None
