@@ -30,8 +30,8 @@ from wire import access
 
 ACL_ENV = "BSO_BUS_ACL"  # "off": no access control (benchmarks only: docs/security.md)
 STOP_GRACE_S = 5.0
-READY_BASE_S, READY_PER_ROBOT_S = 30.0, 0.1  # the world waits this long for every process:
-# 500 robots forked on a loaded 2-core machine took over 30 s
+READY_BASE_S, READY_PER_ROBOT_S = 30.0, 0.3  # the world waits this long for every process:
+# on a loaded 2-core machine 500 robots took over 30 s to come up, 1000 over 130 s
 RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
 
 

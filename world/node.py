@@ -384,7 +384,9 @@ def _wait_ready(cfg: WorldNodeConfig, ex: BusExchange, recorder_up: threading.Ev
             and not stop.is_set():
         if time.monotonic() - t_start > cfg.ready_timeout_s:
             missing = sorted(set(range(n)) - ex.live())
-            who = f"robots {missing}" if missing else (
+            listed = f"{missing}" if len(missing) <= 20 else \
+                f"[{', '.join(map(str, missing[:20]))}, ...] ({len(missing)} of {n})"
+            who = f"robots {listed}" if missing else (  # a status reason is <= 1000 chars
                 f"shards {shards_missing()}" if shards_missing() else "the recorder")
             print(f"world: {who} not up after {cfg.ready_timeout_s} s", file=sys.stderr)
             status("failed", reason=f"{who} not ready", missing=missing)
