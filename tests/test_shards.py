@@ -207,7 +207,7 @@ def shard_pid(launcher: int, sid: int) -> int | None:
 def test_a_killed_shard_ends_the_run_cleanly(tmp_path: Path) -> None:
     """SIGKILL of shard 1 mid-run: the world ends the run at that tick, the summary says
     so, the recording is whole and readable, no process is left."""
-    from test_recording import scalars, verify
+    from test_recording import events, scalars, verify
 
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "launcher.cli", "spawn", "--n", "11",
@@ -237,6 +237,7 @@ def test_a_killed_shard_ends_the_run_cleanly(tmp_path: Path) -> None:
     verify(out / "run.rrd")
     t, _ = scalars(out / "run.rrd", "/swarm/mean_error_m")
     assert len(t) and t.max() >= s["steps"] - 2
+    assert any("world shard 1 down" in text for _, text in events(out / "run.rrd"))
 
 
 def test_shard_messages_and_keys() -> None:

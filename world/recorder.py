@@ -113,16 +113,19 @@ class TickLog:
 def liveliness_event(key: str, up: bool, world_done: bool) -> tuple[str, str] | None:
     """(text, level) for a token appearing or vanishing; None for our own token."""
     rid = keys.robot_id_of(key)
+    sid = keys.shard_id_of(key) if "/alive/shard/" in key else None
     if rid is not None:
         who = f"robot {rid}"
+    elif sid is not None:  # world shards (docs/scaling.md)
+        who = f"world shard {sid}"
     elif key.endswith("/alive/world"):
         who = "world"  # its token goes as it ends: its exit is in the launcher's last line
     else:
         return None
     if up:
         return f"{who} up (on the bus)", "INFO"
-    return f"{who} down (left the bus)", "WARN" if rid is not None and not world_done \
-        else "INFO"
+    return f"{who} down (left the bus)", "WARN" if (rid is not None or sid is not None) \
+        and not world_done else "INFO"
 
 
 def status_event(st: dict[str, Any]) -> tuple[str, str] | None:
