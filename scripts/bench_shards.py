@@ -45,9 +45,14 @@ def spawn(n: int, k: int, steps: int, out: Path) -> dict[str, Any]:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     t0 = time.monotonic()
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3600)
-    if p.returncode != 0:
-        raise SystemExit(f"spawn N={n} K={k} failed: {p.stderr[-1500:]}")
     s = dict(json.loads((out / "summary.json").read_text()))
+    if p.returncode != 0:  # reported as a failed row, the run kept for a look
+        keep = Path(tempfile.gettempdir()) / f"bench-shards-failed-n{n}k{k}-{os.getpid()}"
+        subprocess.run(["cp", "-r", str(out), str(keep)], check=False)
+        (keep / "stderr.txt").write_text(p.stderr)
+        print(f"FAILED N={n} K={k}: {s.get('end', {}).get('reason')} (kept in {keep})",
+              flush=True)
+        s["failed"] = True
     s["bench_wall_s"] = time.monotonic() - t0
     return s
 
@@ -134,7 +139,7 @@ def model(f: dict[str, Any], n: int, rows: list[dict[str, Any]]) -> dict[str, An
 
 
 def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list[dict[str, Any]],
-          wall_s: float) -> None:
+          wall_s: float, failed: list[str] | tuple[str, ...] = ()) -> None:
     from importlib.metadata import version
 
     cpu = platform.processor() or platform.machine()
@@ -172,9 +177,30 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
                      f"{kb:.1f} | {r['msgs_between_shards_per_tick']}, "
                      f"{r['msgs_world_shards_per_tick']} | {r['crossings']}, "
                      f"{r['rebalanced']} |")
+    lines += ["", "Reading the table: on this one 2-core machine ticks/s does not improve with "
+              "K: the robot processes' CPU dominates (N x ~0.5 ms a tick) and a sharded tick "
+              "has two more hops (control message, reports). What shards change is where "
+              "the world's work runs, which is what lets it spread over machines, at a price "
+              "in total CPU (each robot's outbox is decoded by its shard and again by the "
+              "coordinator, one Zenoh subscription per robot instead of one for all, the "
+              "halos):"]
+    for n in sorted({r["n"] for r in rows}):
+        one = [r for r in rows if r["n"] == n and r["k"] == 1]
+        for r in (r for r in rows if r["n"] == n and r["k"] > 1):
+            if one:
+                top = max(p["cpu_ms"] for p in r["shards"])
+                total = r["world_cpu_ms"] + sum(p["cpu_ms"] for p in r["shards"])
+                lines.append(f"- N = {n}, K = {r['k']}: the one world's "
+                             f"{one[0]['world_cpu_ms']:.0f} ms of CPU a tick becomes "
+                             f"{r['world_cpu_ms']:.0f} ms in the coordinator and at most "
+                             f"{top:.0f} ms in a shard; {total:.0f} ms in all, "
+                             f"{total / one[0]['world_cpu_ms']:.1f} x the one world's.")
     a, b, c = f["shard_ms"]
     d, e = f["coordinator_ms"]
     g0, g1 = f["one_world_ms"]
+    if failed:
+        lines += ["", "Runs that did not end whole (not in the table or the fits): "
+                  + "; ".join(failed) + "."]
     lines += ["", "## Fits", "",
               f"- a shard's CPU per tick = {a:.2f} ms + {b * 1000:.0f} us x robots owned + "
               f"{c * 1000:.0f} us x halo robots (least squares over the shard rows)",
@@ -241,7 +267,8 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
     head, rest = old.split(BEGIN, 1)
     doc.write_text(head + BEGIN + "\n" + text + END + rest.split(END, 1)[1])
     (out / "scaling.json").write_text(json.dumps({"rows": rows, "fit": f, "models": models,
-                                                  "wall_s": wall_s}, indent=1) + "\n")
+                                                  "wall_s": wall_s, "failed": list(failed)},
+                                                 indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -256,16 +283,20 @@ def main(argv: list[str] | None = None) -> int:
         saved = json.loads(a.from_json.read_text())
         f = fit(saved["rows"])
         write(a.out, saved["rows"], f, [model(f, n, saved["rows"]) for n in (10_000, 100_000)],
-              saved["wall_s"])
+              saved["wall_s"], saved.get("failed", ()))
         return 0
     t0 = time.monotonic()
-    rows = []
+    rows: list[dict[str, Any]] = []
+    failed: list[str] = []
     with tempfile.TemporaryDirectory(prefix="bench-shards-") as tmp:
         for n in (int(x) for x in a.sizes.split(",")):
             steps = STEPS.get(n, 60)
             ref = reference(n, steps)
             for k in (int(x) for x in a.shards.split(",")):
                 s = spawn(n, k, steps, Path(tmp) / f"n{n}k{k}")
+                if s.get("failed"):
+                    failed.append(f"N = {n}, K = {k}: {s['end']['reason']}")
+                    continue
                 row = rows_of(n, k, s, s["final_poses"] == ref["final_poses"])
                 rows.append(row)
                 print(f"BENCH {json.dumps(row)}", flush=True)
@@ -274,8 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"FIT {json.dumps(f)}")
     for m in models:
         print(f"MODEL {json.dumps(m)}")
-    write(a.out, rows, f, models, time.monotonic() - t0)
-    return 0
+    write(a.out, rows, f, models, time.monotonic() - t0, failed)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
