@@ -258,6 +258,9 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
               "and 1 control message. At K = 100 that is 9 900 halo messages a tick; with "
               "strips only the two neighbours have rows, so sending to neighbours only (from "
               "the map, which every shard has) would make it 2 K. Not built.", ""]
+    (out / "scaling.json").write_text(json.dumps({"rows": rows, "fit": f, "models": models,
+                                                  "wall_s": wall_s, "failed": list(failed)},
+                                                 indent=1) + "\n")
     doc = out / "scaling.md"
     text = "\n".join(lines[2:]) + "\n"  # the title stays the doc's
     old = doc.read_text() if doc.exists() else "# Scaling the world: shards\n\n" + BEGIN + \
@@ -266,9 +269,6 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
         raise SystemExit(f"{doc}: no {BEGIN} ... {END} section to replace")
     head, rest = old.split(BEGIN, 1)
     doc.write_text(head + BEGIN + "\n" + text + END + rest.split(END, 1)[1])
-    (out / "scaling.json").write_text(json.dumps({"rows": rows, "fit": f, "models": models,
-                                                  "wall_s": wall_s, "failed": list(failed)},
-                                                 indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
