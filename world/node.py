@@ -184,7 +184,7 @@ class BusExchange:
 
 
 REPORT_DEADLINE_S = 60.0  # shards: a tick's reports from every shard, or the run ends
-DOWN_GRACE_S = 1.0  # a shard's token gone: this long for a report already sent
+DOWN_GRACE_S = 10.0  # a shard's token gone this long (not back, no report): it failed
 
 
 class ShardFailureError(RuntimeError):
@@ -256,7 +256,9 @@ class ShardExchange(BusExchange):
             while len(self.reports.get(tick, {})) < self.k:
                 down = sorted(self.shards_seen - self.shards_up)
                 now = time.monotonic()
-                if down and down_since is None:  # its last report may still be on its way
+                if not down:  # a token can flap (a starved session): only a lasting loss counts
+                    down_since = None
+                elif down_since is None:  # its last report may still be on its way
                     down_since = now
                 left = deadline - now
                 if (down_since is not None and now - down_since > DOWN_GRACE_S) \

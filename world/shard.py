@@ -35,6 +35,7 @@ from world.sharding import Shard
 
 LOCKSTEP_DEADLINE_S = 5.0  # as the one world: a live robot silent this long is skipped
 END_WAIT_S = 30.0  # after the last tick: wait this long for the world's "done"
+WORLD_GONE_S = 10.0  # the world's token gone this long (not back): the run is over
 
 
 class Inbound:
@@ -46,7 +47,8 @@ class Inbound:
         self.ctl: dict[int, dict[str, Any]] = {}
         self.halos: dict[int, dict[int, dict[str, Any]]] = {}
         self.bad = 0
-        self.world_gone = False
+        self.world_gone = False  # the world said done or failed, or its token is long gone
+        self.token_lost: float | None = None
 
     def on_ctl(self, data: bytes) -> None:
         try:
@@ -78,6 +80,10 @@ class Inbound:
             self.world_gone = True
             self.cond.notify_all()
 
+    def world_token(self, up: bool) -> None:
+        with self.cond:
+            self.token_lost = None if up else time.monotonic()
+
     def wait(self, k: int, stop: Any, timeout: float) -> tuple[dict[str, Any],
                                                                list[dict[str, Any]]] | None:
         """Tick k's control message and the K - 1 halos for it; None: stopped or late."""
@@ -89,7 +95,10 @@ class Inbound:
                 if k in self.ctl and len(got) >= need:
                     self.halos.pop(k, None)
                     return self.ctl.pop(k), [got[s] for s in sorted(got)]
-                left = deadline - time.monotonic()
+                now = time.monotonic()
+                left = deadline - now
+                if self.token_lost is not None and now - self.token_lost > WORLD_GONE_S:
+                    self.world_gone = True
                 if left <= 0 or stop.is_set() or self.world_gone:
                     return None
                 self.cond.wait(timeout=min(left, 0.05))
@@ -135,8 +144,7 @@ def run(a: argparse.Namespace) -> int:
             pass
 
     def on_world_token(s: Any) -> None:
-        if s.kind == zenoh.SampleKind.DELETE:
-            inbound.gone()
+        inbound.world_token(s.kind == zenoh.SampleKind.PUT)
 
     def on_outbox(s: Any) -> None:
         line = mail.on_sample(str(s.key_expr), s.payload.to_bytes())
