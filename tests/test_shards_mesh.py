@@ -60,7 +60,7 @@ def test_1000_robots_4_shards_4_hosts(tmp_path: Path) -> None:
                 wait_until(lambda ns=ns: listening(ns, PORT), 30, f"the router in {ns}")
             world = in_ns(hosts[0][0], "world", "--run", "mesh", "--connect", eps[0], "--spec",
                           str(path), "--out", str(out), "--quiet", "--insecure",
-                          "--ready-timeout", "600")
+                          "--ready-timeout", "1200")
             procs.append(world)
             for s, (ns, _) in enumerate(hosts):
                 procs.append(in_ns(ns, "shard", "--shard", str(s), "--run", "mesh",

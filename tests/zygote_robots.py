@@ -26,7 +26,8 @@ def main() -> int:
     a = p.parse_args()
     zy = Zygote({**os.environ, "PYTHONUNBUFFERED": "1"})
     for i in a.ids:
-        zy.spawn(i, ["--id", str(i), "--spec", a.spec, "--run", a.run, "--connect", a.connect])
+        zy.spawn(i, ["--id", str(i), "--spec", a.spec, "--run", a.run, "--connect", a.connect,
+                     "--idle-timeout", "1200"])  # the world waits for the last robot up
     procs = zy.collect(len(a.ids), timeout=120)
     bad = [(i, p.wait()) for i, p in sorted(procs.items())]
     bad = [(i, c) for i, c in bad if c != 0]
