@@ -106,6 +106,7 @@ def fit(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def v_halo(rows: list[dict[str, Any]]) -> float:
     """The mean halo of a shard on the V at the largest N measured with the most shards."""
+    # (the V measured is still forming: its wings not yet straight, so an upper bound)
     big = max((r for r in rows if r["k"] > 1), key=lambda r: (r["n"], r["k"]))
     return float(np.mean([p["halo"] for p in big["shards"]]))
 
@@ -210,14 +211,16 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
               f"{f['halo_row_bytes']:.0f} bytes of msgpack", ""]
     lines += ["## A model for 10 000 and 100 000 robots at 10 Hz", "",
               "Assumptions (each one a reason the figures below may be wrong):", "",
-              "- the fits above hold linearly beyond N = 1000 (the grid sensing is O(N); the "
+              f"- the fits above hold linearly beyond N = {max(r['n'] for r in rows)}, the "
+              "largest measured (the grid sensing is O(N); the "
               "coordinator's `min_separation` is O(N^2) and is not in the fit's linear "
               "term, so the coordinator figure is optimistic);",
               "- a shard may spend half the 100 ms tick (a lockstep tick is a chain: control "
               "message, shards, robots, shards, reports; the other half is the robots' step "
               "and the hops, ~0.2 ms each on a LAN);",
-              f"- on the V a shard's halo stays what it is at N = 1000 with the most shards "
-              f"({v_halo(rows):.0f} robots): a cut crosses the V's two wings, and the robots "
+              f"- on the V a shard's halo stays what it is at N = "
+              f"{max(r['n'] for r in rows)} with the most shards ({v_halo(rows):.0f} robots): "
+              "a cut crosses the V's two wings, and the robots "
               "within 10 m of it do not grow with N;",
               "- a dense flock is as dense as the swarm at its start (placement.area_for); "
               "in strips (the rule built) a halo is the robots within 10 m of two borders "
@@ -251,8 +254,8 @@ def write(out: Path, rows: list[dict[str, Any]], f: dict[str, Any], models: list
               "tick; at 100 000 it is seconds. Holding 10 Hz there needs the scoring and the "
               "truth split too (each shard scores its robots and publishes its part of the "
               "truth; the coordinator only adds K partial sums, and the recorder reads K "
-              "streams). Not built: today's coordinator caps a 10 Hz run at about the N "
-              "where its line crosses 100 ms.",
+              f"streams). Not built: today's coordinator caps a 10 Hz run at about N = "
+              f"{(TICK_MS - d) / e:.0f}, where its line crosses 100 ms.",
               "- Between shards: K (K - 1) halo messages a tick (each shard sends every "
               "other shard one, empty or not, so a receiver knows it has them all), K reports "
               "and 1 control message. At K = 100 that is 9 900 halo messages a tick; with "
