@@ -251,7 +251,9 @@ class Supervisor:
             self._start_recorder()
         for s in range(spec.processes.shards if spec.processes.shards > 1 else 0):
             self._start("shard", s, ["world.shard", *self._common_args(access.shard_user(s)),
-                                     "--shard", str(s), "--parent-pid", str(os.getpid())])
+                                     "--shard", str(s), "--parent-pid", str(os.getpid()),
+                                     "--start-timeout", str(60.0 + READY_BASE_S
+                                                            + READY_PER_ROBOT_S * spec.n)])
         # a robot up early must not give up while the world waits for the last one
         idle = str(60.0 + READY_BASE_S + READY_PER_ROBOT_S * spec.n)
         robot_args = {i: ["--id", str(i), *self._common_args(access.robot_user(i)),

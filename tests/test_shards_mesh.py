@@ -4,7 +4,8 @@ on host 0, shard s on host s, a quarter of the robots on each host. It runs to t
 its final poses equal `launcher simulate`'s.
 
 By hand (minutes on a loaded machine): `BSO_SHARDS_MESH=1 python3 -m pytest -q -s
-tests/test_shards_mesh.py`; BSO_SHARDS_MESH_STEPS sets the ticks (default 100). Needs
+tests/test_shards_mesh.py`; BSO_SHARDS_MESH_STEPS sets the ticks (default 100),
+BSO_SHARDS_MESH_N the robots (default 1000). Needs
 root and iproute2. Every namespace, link and process made here is removed at the end.
 """
 
@@ -38,7 +39,7 @@ HELPER = Path(__file__).resolve().parent / "zygote_robots.py"
 def test_1000_robots_4_shards_4_hosts(tmp_path: Path) -> None:
     import subprocess
 
-    n, k = 1000, 4
+    n, k = int(os.environ.get("BSO_SHARDS_MESH_N", "1000")), 4
     steps = int(os.environ.get("BSO_SHARDS_MESH_STEPS", "100"))
     base = spec_for(n, steps, 1)
     spec = dataclasses.replace(base, processes=dataclasses.replace(base.processes,

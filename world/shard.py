@@ -111,6 +111,8 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--shard", type=int, required=True)
     p.add_argument("--wait-timeout", type=float, default=120.0,
                    help="seconds to wait for a tick's control message and halos")
+    p.add_argument("--start-timeout", type=float, default=1260.0,
+                   help="seconds to wait for tick 0's (the world waits for every robot first)")
     a = p.parse_args(argv)
     check_bus_arguments(p, a)
     a.spec_obj = load_spec(p, a.spec)
@@ -199,11 +201,12 @@ def run(a: argparse.Namespace) -> int:
     halo_bytes = 0
     try:
         for k in range(spec.steps):
-            got = inbound.wait(k, stop, a.wait_timeout)
+            limit = a.start_timeout if k == 0 else a.wait_timeout
+            got = inbound.wait(k, stop, limit)
             if got is None:
                 if not (stop.is_set() or inbound.world_gone):
                     print(f"shard {sid}: no control message or halos for tick {k} in "
-                          f"{a.wait_timeout} s", file=sys.stderr)
+                          f"{limit} s", file=sys.stderr)
                     code = 3
                 break
             ctl, halos = got
