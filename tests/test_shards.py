@@ -175,6 +175,7 @@ def test_spawn_with_shards_equals_simulate(tmp_path: Path) -> None:
     assert sh["crossings"] + sh["rebalanced"] > 0
     assert sh["ownership_mismatch"] == 0 and sh["pose_mismatch"] == 0
     assert s["messages"]["delivered"] == 41 * 150 and s["messages"]["missed"] == 0
+    assert s["messages"]["invalid"] == 0  # an old owner stops listening before a handover
     shards = [q for q in s["processes"] if q["role"] == "shard"]
     assert sorted(q["id"] for q in shards) == [0, 1, 2]
     assert all(q.get("exit_code") == 0 for q in shards)

@@ -211,6 +211,10 @@ def run(a: argparse.Namespace) -> int:
                 break
             ctl, halos = got
             halos_out, report = shard.tick(k, ctl, halos, answer)
+            for i in shard.handing:  # before the new owner can serve them (it needs our halo)
+                sub = out_subs.pop(i, None)
+                if sub is not None:
+                    sub.undeclare()
             for t, h in halos_out.items():
                 data = encode_shard("halo", h)
                 halo_bytes += len(data)

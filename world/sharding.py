@@ -201,6 +201,7 @@ class Shard:
         self.reach = reach_m(plan, self.world.cfg.sensor.range_m)
         self.maps: list[ShardMap] = []
         self.owned: set[int] = set()
+        self.handing: list[int] = []  # owned now, another shard's next tick (by motion/map)
         self.at = 0  # the tick being worked
         self.stats = ShardStats()
 
@@ -303,6 +304,9 @@ class Shard:
         k = w.tick
         w.apply(outs)
         ids = np.array(sorted(self.owned), dtype=np.int64)
+        # robots that will be another shard's at k + 1 (the receiver finds them in its halo)
+        nxt = self.map_at(k + 1).owner(w.poses[ids, :2]) if len(ids) else ids
+        self.handing = ids[nxt != self.sid].tolist()
         halos: dict[int, dict[str, Any]] = {}
         near = np.zeros((len(ids), self.k), dtype=bool)
         if len(ids):
