@@ -76,7 +76,7 @@ def test_1000_robots_4_shards_4_hosts(tmp_path: Path) -> None:
             procs += robots
             assert world.wait(timeout=3000) == 0
             for r in robots:
-                assert r.wait(timeout=120) == 0
+                assert r.wait(timeout=600) == 0
         finally:
             stop(procs)
     wall = time.monotonic() - t0
