@@ -31,7 +31,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from model.geometry import L_D_M
 from model.kinematics import DT_S
@@ -222,6 +222,14 @@ class Liveness:
             return self.ups.get(rid, 0)
 
 
+W = TypeVar("W", bound=World)
+
+
+def new_world(spec: RunSpec, cls: type[W] = World) -> W:  # type: ignore[assignment]
+    """The run's World at tick 0 (one world, or a shard's replica: world/sharding.py)."""
+    return cls(WorldConfig(n_robots=spec.n, dt_s=DT_S), spec.seed, spec.faults.late_ids())
+
+
 class TickLoop:
     """One run's world, fault runner and scoring, stepped one tick at a time by an engine.
 
@@ -231,8 +239,7 @@ class TickLoop:
     def __init__(self, spec: RunSpec, out: Path | None, mode: str) -> None:
         self.spec, self.out, self.mode = spec, out, mode
         self.plan = spec.faults
-        self.world = World(WorldConfig(n_robots=spec.n, dt_s=DT_S), spec.seed,
-                           self.plan.late_ids())
+        self.world: World = new_world(spec)
         self.runner = FaultRunner(self.plan, self.world, spec.seed, LEADER_ID)
         self.trace = faultmetrics.LeaderTrace(self.world.cfg.sensor.range_m)
         self.log = RunLog(out, spec.n, LEADER_ID, L_D_M, spec.control.behaviour)
@@ -251,7 +258,9 @@ class TickLoop:
         for ev in self.runner.begin_tick(k):
             ex.on_fault(k, ev)
         alive = sorted(set(self.runner.stepped) & ex.live())
-        return alive, self.world.inbox_bytes(alive)
+        # world shards (world/node.py ShardExchange) build the inboxes themselves
+        remote = getattr(ex, "remote_inboxes", False)
+        return alive, dict.fromkeys(alive, b"") if remote else self.world.inbox_bytes(alive)
 
     def finish(self, k: int, alive: list[int], outs: dict[int, Outbox],
                sink: TickSink | None = None) -> float:
