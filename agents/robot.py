@@ -75,11 +75,12 @@ STALL_MOVING_MPS = 0.02
 ESCAPE_TICKS = 25  # ... escaped by creeping towards the freest bearing for 2.5 s
 ESCAPE_FACING_RAD = 0.3  # (turning on the spot until facing it this closely)
 STILL_FILTER = 0.05  # robust: the slot-error filter's weight while the swarm stands still
-SETTLE_TOL_M = 0.01  # robust, at a still slot: an offset beyond this (or SETTLE_SIGMAS
+SETTLE_TOL_M = 0.02  # robust, at a still slot: an offset beyond this (or SETTLE_SIGMAS
 SETTLE_SIGMAS = 3.0  # spreads of the measured error) for SETTLE_TICKS is driven out
 SETTLE_TICKS = 20
 SETTLE_DONE = 0.5  # ... until within this share of the tolerance
 SETTLE_MPS = 0.1  # at this speed at most
+SETTLE_MAX_TICKS = 100  # a settle not done in 10 s is given up (and not retried for 10 s)
 SETTLE_FACING_RAD = 0.15  # turning on the spot first until the slot is this near ahead
 SETTLE_ALIGNED_RAD = 0.03  # and at the end until facing the slot's heading this closely
 NOISE_SEED_KEY = 2  # spawn_key tail of a robot's noisy-rollout stream
@@ -545,7 +546,10 @@ class Robot:
         if not (still and self.formed):
             self.settle_ticks, self.settling = 0, False
             return None
-        tol = max(SETTLE_TOL_M, SETTLE_SIGMAS * self._spread_m())
+        # the tolerance is of the raw measurement's spread (the innovations'), not the
+        # filtered one: a robot cannot face a slot 1-2 cm off through 2 cm of noise (it
+        # spun on the spot, N = 11, 2 cm)
+        tol = max(SETTLE_TOL_M, SETTLE_SIGMAS * math.sqrt(self.noise_var))
         dist = math.hypot(e[0], e[1])
         off = abs(e[1]) > tol or e[0] < -tol
         if not self.settling:
@@ -553,6 +557,10 @@ class Robot:
             if self.settle_ticks < SETTLE_TICKS:
                 return None
             self.settling, self.settle_ticks = True, 0
+        self.settle_ticks += 1
+        if self.settle_ticks > SETTLE_MAX_TICKS:  # not there in time: back to the PID,
+            self.settling, self.settle_ticks = False, -SETTLE_MAX_TICKS  # and wait longer
+            return None
         w_max = self.cfg.w_max_rps
         if dist > SETTLE_DONE * tol:
             brg = math.atan2(e[1], e[0])
@@ -563,7 +571,7 @@ class Robot:
             return (min(SETTLE_MPS, dist), w)
         if abs(e[2]) > SETTLE_ALIGNED_RAD:  # there: face the slot's way
             return (0.0, max(-w_max, min(w_max, HEADING_GAIN * e[2])))
-        self.settling = False
+        self.settling, self.settle_ticks = False, 0
         self.pid.reset_history(e)
         return (0.0, 0.0)
 

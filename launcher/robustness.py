@@ -6,7 +6,8 @@ other tuners) under realistic sensing and repeated faults (docs/robust.md).
 
 A case is a named fault plan and route (CASES); every case runs for every size, every
 controller (CONTROLLERS: control mode x tuning) and seeds 1..R, in-process. Per run: did it
-converge (the swarm-mean true error stays below 0.1 m to the end), the mean error after
+converge (the swarm-mean true error stays below 0.1 m to the end, from a step at least 10 s
+before the end), the mean error after
 convergence (steps from convergence to the end), the tail error (last 100 steps), the
 minimum separation, whether the final follow graph is a valid V. Out: DIR/runs.csv,
 DIR/table.csv, DIR/robustness.md and DIR/robustness.png.
@@ -45,6 +46,7 @@ CONTROLLERS: dict[str, dict[str, Any]] = {  # label -> ControlSpec fields (spec_
 }
 DEFAULT_CONTROLLERS = ("paper", "paper+filter", "robust", "robust fixed")
 LEADER_GAP_STEPS = 50  # repeated leader losses: 5 s apart
+SETTLED_STEPS = 100  # a run converged this many steps (the tail window) before its end
 
 
 def _noise(sigma_m: float) -> tuple[Fault, ...]:
@@ -122,12 +124,16 @@ def run_one(r: Run) -> dict[str, Any]:
         with open(Path(tmp) / "swarm.csv") as f:
             series = [float(row["mean_err"]) for row in csv.DictReader(f)]
     return {"case": r.case, "controller": r.controller, "n": r.n, "seed": r.seed,
-            "steps": r.steps, **row_of(s, series)}
+            "steps": r.steps, **row_of(s, series, r.steps)}
 
 
-def row_of(s: dict[str, Any], series: list[float]) -> dict[str, Any]:
-    """A run's row from its summary and its swarm-mean error series (swarm.csv)."""
+def row_of(s: dict[str, Any], series: list[float], steps: int) -> dict[str, Any]:
+    """A run's row from its summary and its swarm-mean error series (swarm.csv). Converged:
+    the swarm-mean error stays below 0.1 m from some step on, and that step is at least
+    SETTLED_STEPS before the end (a dip below 0.1 m in the last seconds is not a V)."""
     conv = s.get("convergence_step")
+    if conv is not None and conv > steps - SETTLED_STEPS:
+        conv = None
     after = None if conv is None else _mean(series[conv:])
     return {"converged": conv is not None, "convergence_s": None if conv is None else conv / 10,
             "error_after_m": after, "tail_error_m": s.get("mean_error_m"),
