@@ -294,11 +294,11 @@ def _check_shards(spec: RunSpec) -> None:
     if spec.control.controller is not None:
         raise SpecError("processes.shards > 1 does not carry a user controller's broadcasts "
                         "yet (docs/scaling.md)")
-    for kind in ("noise", "dropout", "actuation"):
+    for kind, what in (("noise", "sensor noise"), ("dropout", "detection dropout"),
+                       ("actuation", "wheel slip")):
         if spec.faults.has(kind):
-            raise SpecError(f"processes.shards > 1 cannot reproduce a {kind} fault yet (its "
-                            "stream is drawn over all pairs or robots in one order; "
-                            "docs/scaling.md)")
+            raise SpecError(f"processes.shards > 1 cannot reproduce {what} yet (its stream "
+                            "is drawn over all pairs or robots in one order; docs/scaling.md)")
 
 
 def _listify(d: dict[str, Any]) -> dict[str, Any]:

@@ -77,6 +77,12 @@ def test_bad_shard_options_are_one_line() -> None:
     noisy = spec_for(5, 10, 1, faults=FaultPlan((Noise(step=0, range_m=0.1),)))
     with pytest.raises(SpecError, match="sensor noise"):
         sharded(noisy, shards=2)
+    from model.faultplan import Actuation, Dropout
+
+    for fault, what in ((Dropout(step=0, p=0.1), "detection dropout"),
+                        (Actuation(step=0, v_rel=0.1), "wheel slip")):
+        with pytest.raises(SpecError, match=what):
+            sharded(spec_for(5, 10, 1, faults=FaultPlan((fault,))), shards=2)
     for bad in ("0", "65", "x"):
         p = subprocess.run([sys.executable, "-m", "launcher.cli", "spawn", "--shards", bad],
                            capture_output=True, text=True, timeout=60)
