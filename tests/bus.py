@@ -25,8 +25,16 @@ def router() -> Iterator[tuple[Any, str]]:
         s.close()
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT as a terminal would deliver it. A test suite started in the
+    background of a non-interactive shell inherits SIGINT ignored, and the Ctrl-C tests then
+    wait for a run that never hears its Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*argv: str, **kw: Any) -> subprocess.Popen:  # type: ignore[type-arg]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    kw.setdefault("preexec_fn", _default_sigint)
     return subprocess.Popen([sys.executable, "-m", *argv], env=env,
                             stdin=subprocess.DEVNULL, **kw)
 
