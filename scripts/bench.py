@@ -179,6 +179,12 @@ def message_sizes(n: int, ticks: int = 200) -> tuple[int, int]:
     sizes_out: list[int] = []
 
     class Measure(RobotObjects):
+        def live(self) -> set[int]:
+            return robots.live()
+
+        def on_fault(self, tick: int, ev: dict[str, Any]) -> None:
+            robots.on_fault(tick, ev)
+
         def exchange(self, tick: int, inboxes: dict[int, bytes]) -> dict[int, Any]:
             sizes_in.extend(len(b) for b in inboxes.values())
             outs = robots.exchange(tick, inboxes)
@@ -186,7 +192,6 @@ def message_sizes(n: int, ticks: int = 200) -> tuple[int, int]:
             return outs
 
     m = Measure.__new__(Measure)
-    m.all = robots.all
     for k in range(ticks):
         loop.step(k, m)
     return round(statistics.mean(sizes_in)), round(statistics.mean(sizes_out))
