@@ -178,6 +178,10 @@ class SlotVelocityEstimator:
             self.samples += 1
         self.prev = (e[0], e[1], slot_heading)
 
+    def still(self) -> bool:
+        """The estimate is trusted (VEL_WARMUP_SAMPLES) and slower than SLOT_STILL_MPS."""
+        return self.samples >= VEL_WARMUP_SAMPLES and math.hypot(*self.vel) < SLOT_STILL_MPS
+
 
 class Robot:
     """One robot's whole decision state. `step` maps an inbox dict to an outbox dict."""
@@ -541,9 +545,7 @@ class Robot:
         After SETTLE_TICKS off by more than the tolerance, turn on the spot towards the
         slot, drive to it slowly, turn on the spot to the slot's heading; None: not settling
         (the PID's command stands)."""
-        still = (self.route_over() and self.vel_est.samples >= VEL_WARMUP_SAMPLES
-                 and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
-        if not (still and self.formed):
+        if not (self.route_over() and self.vel_est.still() and self.formed):
             self.settle_ticks, self.settling = 0, False
             return None
         # the tolerance is of the raw measurement's spread (the innovations'), not the
@@ -579,8 +581,7 @@ class Robot:
         """The slot-error filter's weight of a new measurement: cfg.error_filter; in robust
         mode STILL_FILTER while the swarm stands still (nothing moves that the prediction
         does not model, so a long average costs no lag and cuts the noise ~2.4 x more)."""
-        if self.cfg.robust and self.route_over() and self.vel_est.samples >= \
-                VEL_WARMUP_SAMPLES and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS:
+        if self.cfg.robust and self.route_over() and self.vel_est.still():
             return min(self.cfg.error_filter, STILL_FILTER)
         return self.cfg.error_filter
 
@@ -618,8 +619,7 @@ class Robot:
     def _slot_unreachable(self, e: tuple[float, float, float]) -> bool:
         """Past a slot that stands still, or beside it: the PID (v >= 0) could never get
         to it. Feeds SLOT_UNREACHABLE when tracking; True while circling back."""
-        slow = (self.vel_est.samples >= VEL_WARMUP_SAMPLES
-                and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS)
+        slow = self.vel_est.still()
         # past the slot, or off it to one side (a unicycle cannot move sideways; the PID
         # then asks for no speed): either way a still slot is never reached by tracking
         off_slot = e[0] < -REAPPROACH_AHEAD_M or (not self.formed and abs(e[1]) > FORMED_IN_M)
