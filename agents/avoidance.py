@@ -124,3 +124,54 @@ def free_bearing(neighbours: Iterable[tuple[float, float]], goal_bearing: float 
             best, best_key = cand, key
         k += 1
     return best
+
+
+PASS_GAP_M = 2.0 * (SAFE_DISTANCE_M + MARGIN_M) + 0.1  # two bodies closer than this: a wall
+DETOUR_CLEAR_M = SAFE_DISTANCE_M + MARGIN_M + 0.1  # a way passes bodies this far off
+DETOUR_EDGE_RAD = 0.1  # and heads this much outside a wall's edge
+
+
+def detour(bodies: list[tuple[float, float]], goal_bearing: float, goal_dist_m: float,
+           prefer: int = 0) -> tuple[float, int] | None:
+    """The way round a wall of bodies on the way to a goal (own frame, rad), or None when
+    the way is free. Bodies (range, bearing) closer to each other than PASS_GAP_M make one
+    wall (no robot fits between them); a wall blocks when one of its bodies lies within
+    DETOUR_CLEAR_M of the straight way to the goal. The answer is (bearing, side): just
+    outside the wall's left (+1) or right (-1) edge as seen from here, the edge nearer the
+    goal's way, or `prefer` (the side taken last tick, so the choice does not flip).
+    Anti-collision alone steers past the nearest body only, onto the tangent that leads
+    into the next one of the wall: a robot behind two bodies 0.9 m apart turned back and
+    forth between them for the rest of a run (robust mode, docs/robust.md)."""
+    pts = [(r * math.cos(b), r * math.sin(b)) for r, b in bodies]
+    gx, gy = math.cos(goal_bearing), math.sin(goal_bearing)
+
+    def blocks(i: int) -> bool:
+        x, y = pts[i]
+        t = x * gx + y * gy
+        return 0.0 < t < goal_dist_m + DETOUR_CLEAR_M and abs(x * gy - y * gx) < DETOUR_CLEAR_M
+
+    first = min((i for i in range(len(pts)) if blocks(i)), key=lambda i: bodies[i][0],
+                default=None)
+    if first is None:
+        return None
+    wall, todo = {first}, [first]  # the bodies linked to the nearest blocking one
+    while todo:
+        i = todo.pop()
+        for j in range(len(pts)):
+            if j not in wall and math.dist(pts[i], pts[j]) < PASS_GAP_M:
+                wall.add(j)
+                todo.append(j)
+    left = right = 0.0
+    for i in wall:
+        r, b = bodies[i]
+        a = math.remainder(b - goal_bearing, 2.0 * math.pi)
+        h = math.asin(min(1.0, DETOUR_CLEAR_M / max(r, 1e-9)))
+        left, right = max(left, a + h), min(right, a - h)
+    side = prefer if prefer in (-1, 1) else (1 if left <= -right else -1)
+    edge = left + DETOUR_EDGE_RAD if side == 1 else right - DETOUR_EDGE_RAD
+    if abs(edge) > math.pi:  # walled in on this side: try the other
+        side = -side
+        edge = left + DETOUR_EDGE_RAD if side == 1 else right - DETOUR_EDGE_RAD
+        if abs(edge) > math.pi:
+            return None
+    return (goal_bearing + edge, side)

@@ -84,6 +84,12 @@ SETTLE_MAX_TICKS = 100  # a settle not done in 10 s is given up (and not retried
 SETTLE_FACING_RAD = 0.15  # turning on the spot first until the slot is this near ahead
 SETTLE_ALIGNED_RAD = 0.03  # and at the end until facing the slot's heading this closely
 NOISE_SEED_KEY = 2  # spawn_key tail of a robot's noisy-rollout stream
+# robust, the leader once its route is over: a V does not stand on dead bodies
+BODY_SILENT_TICKS = 20  # a sensed robot that has said nothing for 2 s is a body
+BODY_CLEAR_M = 0.8  # a body this close to a slot of the V blocks it (d_s = 0.5 m, plus margin)
+CLEAR_MPS = 0.1  # the leader moves its V on along its last heading at this speed ...
+CLEAR_MAX_M = 15.0  # ... for at most this far past the route's end
+DETOUR_RANGE_M = 3.0  # robust: walls of bodies within this range are gone round
 
 
 def robot_rng(seed: int, robot_id: int) -> np.random.Generator:
@@ -219,7 +225,12 @@ class Robot:
         self.escape_ticks = 0  # robust: ticks left of an escape (_unstick)
         self.escape_heading = 0.0
         self.goal_bearing: float | None = None  # where this tick's command heads (own frame)
+        self.goal_dist: float | None = None  # and how far away that is (m), where known
+        self.bodies: list[Seen] = []  # robust: sensed robots silent for BODY_SILENT_TICKS
+        self.detour_side = 0  # robust: the side of a wall of bodies I go round (0: none)
         self.settle_ticks = 0
+        self.cleared_m = 0.0  # robust leader: how far it moved its V off bodies (_clear_v)
+        self.quiet_since: dict[int, int] = {}  # robust leader: sensed id -> tick silent since
 
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
@@ -258,6 +269,9 @@ class Robot:
         tick = int(inbox["tick"])
         self.events = []
         self.goal_bearing = None  # where this tick's command heads (own frame)
+        self.goal_dist = None
+        if self.cfg.robust:
+            self.bodies = self._find_bodies(seen, tick)
         if self.cfg.behaviour == "formation":
             if self.formed:
                 self.formed_tick = tick
@@ -274,6 +288,8 @@ class Robot:
             view = Outcome(None, formation.relay_source(seen), lead=self.leader)
         if self.leader:
             v, w = self._lead(heading)
+            if self.cfg.robust and self.route.done:
+                v, w = self._clear_v(v, w, seen, heading, tick)
         else:
             self._update_roles(view, seen, heading)
             v, w = self._follow(seen, heading)
@@ -285,6 +301,8 @@ class Robot:
         if self.cfg.robust:
             self._track_ranges(seen, tick)
             extra = max(extra, ROBUST_RANGE_SIGMAS * math.sqrt(self.range_var))
+        if self.cfg.robust:
+            v, w = self._detour(v, w)
         wanted = v
         v, w = avoidance.apply(v, w, near, self.cfg.dt_s, self.cfg.w_max_rps, self.goal_bearing,
                                extra)
@@ -388,6 +406,65 @@ class Robot:
         cmd = self.route.command(heading, self.cfg.w_max_rps)
         self.goal_bearing = self.route.goal_bearing(heading)
         return cmd
+
+    def _clear_v(self, v: float, w: float, seen: list[Seen], heading: float,
+                 tick: int) -> tuple[float, float]:
+        """Robust leader, route over: while a body (a sensed robot silent for
+        BODY_SILENT_TICKS) lies within BODY_CLEAR_M of a slot of the V, drive on along my
+        heading at CLEAR_MPS (for at most CLEAR_MAX_M), so the V is not laid over it. Two
+        leaders lost at the route's end left their bodies on the next leader's first slots:
+        the follower there could never form, so nobody behind it could join (N = 31,
+        U-turn, docs/robust.md)."""
+        if self.cleared_m >= CLEAR_MAX_M:
+            return (v, w)
+        bodies = self.bodies
+        slots = 1 + (len(seen) - len(bodies) + 1) // 2  # a wing of the V of those I sense, +1
+        hl = self.cfg.l_d_m
+        for s in bodies:
+            bx, by = formation.offset(s, heading)
+            for side in (LEFT, RIGHT):
+                wd = formation.wing_direction(heading, side)
+                ux, uy = math.cos(wd), math.sin(wd)
+                k = min(slots, max(1, round((bx * ux + by * uy) / hl)))  # its nearest slot
+                if math.hypot(bx - k * hl * ux, by - k * hl * uy) < BODY_CLEAR_M:
+                    if self.cleared_m == 0.0:
+                        self.events.append(f"moving the V off the body of robot {s.id}")
+                    self.cleared_m += CLEAR_MPS * self.cfg.dt_s
+                    return (CLEAR_MPS, 0.0)
+        return (v, w)
+
+    def _find_bodies(self, seen: list[Seen], tick: int) -> list[Seen]:
+        """Robust: the sensed robots that have broadcast nothing for BODY_SILENT_TICKS (held
+        broadcasts count as heard: _seen_held)."""
+        quiet = self.quiet_since
+        for s in seen:
+            if s.bc is None:
+                quiet.setdefault(s.id, tick)
+            else:
+                quiet.pop(s.id, None)
+        return [s for s in seen if tick - quiet.get(s.id, tick) >= BODY_SILENT_TICKS]
+
+    def _detour(self, v: float, w: float) -> tuple[float, float]:
+        """Robust: heading somewhere with a wall of bodies in the way (avoidance.detour),
+        turn for its nearer edge instead, slowing by how far that is off my heading. The
+        side chosen is kept while the wall is in the way, turning on the spot included (a
+        robot that dropped it there took the other edge next tick, and turned back and forth)."""
+        near = [(s.range_m, s.bearing_rad) for s in self.bodies if s.range_m < DETOUR_RANGE_M]
+        if not near or self.goal_bearing is None:
+            self.detour_side = 0
+            return (v, w)
+        way = avoidance.detour(near, self.goal_bearing,
+                               DETOUR_RANGE_M if self.goal_dist is None else self.goal_dist,
+                               self.detour_side)
+        if way is None:
+            self.detour_side = 0
+            return (v, w)
+        if v <= 0.0:  # turning on the spot (or still): nobody is driven into
+            return (v, w)
+        brg, self.detour_side = way  # not wrapped: an edge past -pi is still to the right
+        self.goal_bearing = wrap_scalar(brg)
+        w_max = self.cfg.w_max_rps
+        return (v * max(0.0, math.cos(brg)), max(-w_max, min(w_max, HEADING_GAIN * brg)))
 
     def _update_roles(self, view: Outcome, seen: list[Seen], heading: float) -> None:
         """Cascade steps 2-3: the leader heading, relayed by the neighbour that carries the
@@ -533,6 +610,7 @@ class Robot:
         err = math.hypot(e[0], e[1])
         self.formed = err < FORMED_IN_M or (self.formed and err < FORMED_OUT_M)
         self.goal_bearing = math.atan2(e[1], e[0])
+        self.goal_dist = err
         v, w = self.pid.command(gains, e)
         if self.cfg.error_filter < 1.0 and self.formed and e[0] < self._deadband_m() \
                 and self.route_over() and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS:
@@ -569,7 +647,7 @@ class Robot:
             w = max(-w_max, min(w_max, HEADING_GAIN * brg))
             if abs(brg) > SETTLE_FACING_RAD:
                 return (0.0, w)  # face the slot first
-            self.goal_bearing = brg
+            self.goal_bearing, self.goal_dist = brg, dist
             return (min(SETTLE_MPS, dist), w)
         if abs(e[2]) > SETTLE_ALIGNED_RAD:  # there: face the slot's way
             return (0.0, max(-w_max, min(w_max, HEADING_GAIN * e[2])))
@@ -655,7 +733,7 @@ class Robot:
             self.pid.reset_history(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         err = math.atan2(py, px)
-        self.goal_bearing = err
+        self.goal_bearing, self.goal_dist = err, dist
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
         return (v, w)
@@ -678,7 +756,7 @@ class Robot:
         rx, ry = formation.waiting_repulsion(seen, heading)
         px, py = px + rx, py + ry
         err = wrap_scalar(math.atan2(py, px) - heading)
-        self.goal_bearing = err
+        self.goal_bearing, self.goal_dist = err, math.hypot(px, py)
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         speed = self.cfg.v_max_mps * min(1.0, math.hypot(px, py))
         return (speed * max(0.0, math.cos(err)), w)

@@ -146,3 +146,59 @@ def test_unstick_escapes_after_a_stall_then_hands_back() -> None:
         r._unstick(0.3, 0.0, 0.0, wedge, heading + np.pi, 0.0)
     assert r.escape_ticks == 0
     assert r._unstick(0.3, 0.25, 0.1, [], 0.0, 0.0) == (0.25, 0.1)  # free again: its own way
+
+
+def test_detour_goes_round_a_wall_of_bodies() -> None:
+    from agents.avoidance import DETOUR_CLEAR_M, detour
+
+    wall = [(1.0, 0.45), (1.0, -0.45)]  # two bodies ~0.87 m apart, straight ahead: no gap
+    brg, side = detour(wall, 0.0, 3.0)
+    assert abs(brg) > 0.45 + np.arcsin(DETOUR_CLEAR_M)  # outside the wall's edge
+    assert detour(wall, 0.0, 3.0, prefer=-side)[1] == -side  # the side taken last tick stays
+    assert detour(wall, 0.0, 0.1) is None  # the goal lies before the wall
+    assert detour([(1.0, 1.4)], 0.0, 3.0) is None  # a body off to the side: the way is free
+    assert detour([(3.0, 0.15), (3.0, -0.15)], 0.0, 5.0) is not None  # a wall farther off
+    # far apart (a gap a robot fits through, 2.4 m): only the body on the way is gone round
+    brg, _ = detour([(2.0, 0.05), (2.0, -0.6)], 0.0, 4.0)
+    assert abs(brg - 0.05) > np.arcsin(DETOUR_CLEAR_M / 2.0)  # round it ...
+    assert brg > -0.6  # ... through the gap, not round both as one wall
+
+
+def _robust(rid: int, leader: bool, route: str = "straight") -> Robot:
+    return Robot(rid, robot_config(spec_for(3, 10, 1, route=route, mode="robust")), 1,
+                 leader=leader)
+
+
+def test_follower_detours_instead_of_driving_into_a_gap_between_bodies() -> None:
+    from agents.formation import Seen
+    from agents.robot import BODY_SILENT_TICKS
+
+    r = _robust(2, leader=False)
+    bodies = [Seen(5, 0.6, 0.7, None), Seen(6, 0.6, -0.7, None)]
+    for k in range(BODY_SILENT_TICKS + 1):
+        r.bodies = r._find_bodies(bodies, k)
+    assert [s.id for s in r.bodies] == [5, 6]
+    r.goal_bearing, r.goal_dist = 0.0, 2.0  # my slot lies straight through the gap
+    v, w = r._detour(0.3, 0.0)
+    assert abs(w) > 0.0 and v < 0.3 and r.detour_side != 0 and abs(r.goal_bearing) > 0.7
+    r.bodies = []
+    assert r._detour(0.3, 0.1) == (0.3, 0.1) and r.detour_side == 0
+
+
+def test_leader_moves_its_v_off_a_body_once_the_route_is_over() -> None:
+    from agents.formation import Seen
+    from agents.robot import BODY_SILENT_TICKS, CLEAR_MPS
+
+    r = _robust(0, leader=True)
+    # a body 0.1 m from my first right slot (1 m behind-right at 45 deg; heading 0)
+    on_slot = Seen(7, 1.0, -3 * np.pi / 4 + 0.1, None)
+    live = Seen(8, 3.0, np.pi, {"role": "follower"})
+    for k in range(BODY_SILENT_TICKS - 1):  # not yet silent for long enough: stays
+        r.bodies = r._find_bodies([on_slot, live], k)
+        assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0, k) == (0.0, 0.0)
+    r.bodies = r._find_bodies([on_slot, live], BODY_SILENT_TICKS)
+    assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0, BODY_SILENT_TICKS) == (CLEAR_MPS, 0.0)
+    assert "moving the V off the body of robot 7" in r.events
+    away = Seen(7, 1.6, np.pi / 2, None)  # beside me, on no slot: the V stays
+    r.bodies = r._find_bodies([away], BODY_SILENT_TICKS + 1)
+    assert r._clear_v(0.0, 0.0, [away], 0.0, BODY_SILENT_TICKS + 1) == (0.0, 0.0)
