@@ -89,7 +89,9 @@ BODY_SILENT_TICKS = 20  # a sensed robot that has said nothing for 2 s is a body
 BODY_CLEAR_M = 0.8  # a body this close to a slot of the V blocks it (d_s = 0.5 m, plus margin)
 CLEAR_MPS = 0.1  # the leader moves its V on along its last heading at this speed ...
 CLEAR_MAX_M = 15.0  # ... for at most this far past the route's end
-DETOUR_RANGE_M = 3.0  # robust: walls of bodies within this range are gone round
+DETOUR_RANGE_M = 3.0  # robust: walls of bodies within this range are gone round ...
+DETOUR_MIN_MPS = 0.02  # ... by a robot that wants to drive at least this fast ...
+DETOUR_MPS = 0.2  # ... at up to this speed
 
 
 def robot_rng(seed: int, robot_id: int) -> np.random.Generator:
@@ -446,25 +448,25 @@ class Robot:
 
     def _detour(self, v: float, w: float) -> tuple[float, float]:
         """Robust: heading somewhere with a wall of bodies in the way (avoidance.detour),
-        turn for its nearer edge instead, slowing by how far that is off my heading. The
-        side chosen is kept while the wall is in the way, turning on the spot included (a
-        robot that dropped it there took the other edge next tick, and turned back and forth)."""
+        head for its nearer edge instead, at up to DETOUR_MPS, until the straight way is
+        free. Once started, the detour keeps the command (and its side) while the wall is in
+        the way, even where my own controller would turn on the spot: handing back there,
+        the two turned the robot opposite ways on alternate ticks, for the rest of a run."""
         near = [(s.range_m, s.bearing_rad) for s in self.bodies if s.range_m < DETOUR_RANGE_M]
-        if not near or self.goal_bearing is None:
+        if (not near or self.goal_bearing is None
+                or (self.detour_side == 0 and v < DETOUR_MIN_MPS)):  # not driving anywhere
             self.detour_side = 0
             return (v, w)
-        way = avoidance.detour(near, self.goal_bearing,
-                               DETOUR_RANGE_M if self.goal_dist is None else self.goal_dist,
-                               self.detour_side)
+        dist = DETOUR_RANGE_M if self.goal_dist is None else self.goal_dist
+        way = avoidance.detour(near, self.goal_bearing, dist, self.detour_side)
         if way is None:
             self.detour_side = 0
-            return (v, w)
-        if v <= 0.0:  # turning on the spot (or still): nobody is driven into
             return (v, w)
         brg, self.detour_side = way  # not wrapped: an edge past -pi is still to the right
         self.goal_bearing = wrap_scalar(brg)
         w_max = self.cfg.w_max_rps
-        return (v * max(0.0, math.cos(brg)), max(-w_max, min(w_max, HEADING_GAIN * brg)))
+        speed = min(DETOUR_MPS, self.cfg.v_max_mps * min(1.0, dist))
+        return (speed * max(0.0, math.cos(brg)), max(-w_max, min(w_max, HEADING_GAIN * brg)))
 
     def _update_roles(self, view: Outcome, seen: list[Seen], heading: float) -> None:
         """Cascade steps 2-3: the leader heading, relayed by the neighbour that carries the

@@ -181,6 +181,10 @@ def test_follower_detours_instead_of_driving_into_a_gap_between_bodies() -> None
     r.goal_bearing, r.goal_dist = 0.0, 2.0  # my slot lies straight through the gap
     v, w = r._detour(0.3, 0.0)
     assert abs(w) > 0.0 and v < 0.3 and r.detour_side != 0 and abs(r.goal_bearing) > 0.7
+    side = r.detour_side
+    r.goal_bearing = -0.1 * side  # my controller would now turn the other way, on the spot
+    v2, w2 = r._detour(0.0, -2.0 * side)
+    assert r.detour_side == side and w2 * w > 0.0  # the detour keeps the command and its side
     r.bodies = []
     assert r._detour(0.3, 0.1) == (0.3, 0.1) and r.detour_side == 0
 
