@@ -723,6 +723,7 @@ class Robot:
             # PID can track it forward again
             self._event(ModeEvent.SLOT_AHEAD)
             self.pid.reset_history(e)
+            self._pid_goal(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         if dist < REAPPROACH_DONE_M or (self.mode is Mode.ALIGNING and dist < REAPPROACH_NEAR_M):
             # behind the slot: turn on the spot to the slot's heading, then hand back to the
@@ -733,12 +734,23 @@ class Robot:
                                            e[2]))
             self._event(ModeEvent.ALIGNED)
             self.pid.reset_history(e)
+            self._pid_goal(e)
             return self.pid.command(self.gains if self.gains is not None else self.fixed, e)
         err = math.atan2(py, px)
         self.goal_bearing, self.goal_dist = err, dist
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
         return (v, w)
+
+    def _pid_goal(self, e: tuple[float, float, float]) -> None:
+        """Robust, bodies near: the PID heads for the slot again; say so, for the detour and
+        anti-collision's choice of tangent. Without it a robot pressed against a body, its
+        slot ahead-left, was turned right by the tangent (no goal: the body's side decides)
+        and left by its circling back on alternate ticks, for the rest of the run (N = 31,
+        three leader losses). Only with bodies near, so that runs without any stay as they
+        were measured (robust.md)."""
+        if self.cfg.robust and self.bodies:
+            self.goal_bearing, self.goal_dist = math.atan2(e[1], e[0]), math.hypot(e[0], e[1])
 
     def _untracked(self, leader_heading: float | None, heading: float,
                    seen: list[Seen] | None = None) -> tuple[float, float]:
