@@ -446,7 +446,16 @@ def cmd_spawn(args: argparse.Namespace) -> int:
 
     spec = _with_controller(args, spec_from_args(args, "spawn"))
     out = out_dir(args, "spawn", spec)
-    return spawn(SpawnConfig(spec, out, quiet=args.quiet, command_line=_command_line()))
+    return spawn(SpawnConfig(spec, out, quiet=args.quiet, command_line=_command_line(),
+                             router=args.bus_router))
+
+
+def _add_bus_router_option(p: argparse.ArgumentParser) -> None:
+    """--bus-router: which process of `launcher spawn` is the run's Zenoh router."""
+    p.add_argument("--bus-router", choices=("world", "launcher"), default="world",
+                   help="the run's Zenoh router: the world process (default: no hop between "
+                   "the world and the robots) or the launcher (one more hop, the layout "
+                   "before; docs/performance.md)")
 
 
 def _ids(text: str) -> list[int]:
@@ -821,7 +830,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_record_options(sim)
     _add_fault_options(sim)
     sim.set_defaults(func=cmd_simulate)
-    sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (embedded router)")
+    sp = sub.add_parser("spawn", help="one OS process per robot over Zenoh (the world is the "
+                        "router)")
     _add_run_options(sp, default_n=21, default_steps=600)
     _add_controller_options(sp)
     _add_record_options(sp)
@@ -835,6 +845,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="start each robot with its own interpreter instead of forking it "
                     "from the preloaded fork server (slower start, more memory)")
     _add_shard_options(sp)
+    _add_bus_router_option(sp)
     sp.set_defaults(func=cmd_spawn)
     wo = sub.add_parser("world", help="the world process alone, connected to a router")
     _add_run_options(wo, default_n=21, default_steps=600)

@@ -1,10 +1,13 @@
 """`launcher spawn`: a whole run as real processes, supervised.
 
-The launcher opens the embedded Zenoh router (tcp/127.0.0.1, a free port, scouting off), starts
-the world process and one process per robot (subprocess: fork+exec, never a bare fork after
+The world process is the run's Zenoh router (tcp/127.0.0.1, a free port, scouting off, the
+run's logins and ACL: launcher/busauth.py) and tells the launcher its endpoint over a pipe;
+the launcher then starts one process per robot (subprocess: fork+exec, never a bare fork after
 importing zenoh), shows the world's progress, and ends every child it started: at the end,
 on Ctrl-C, or when a process dies unexpectedly. Children also die with it on SIGKILL (Linux
-parent-death signal). The supervisor is a small state machine (`Phase`).
+parent-death signal). The supervisor is a small state machine (`Phase`). With
+`router="launcher"` (`--bus-router launcher`) the launcher opens the router itself and the
+world is one more client: one more hop per message (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import json
 import os
 import queue
 import secrets
+import select
 import signal
 import subprocess
 import sys
@@ -20,6 +24,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from launcher.busauth import RunCredentials
@@ -34,6 +39,8 @@ STOP_GRACE_S = 5.0
 READY_BASE_S, READY_PER_ROBOT_S = 30.0, 0.3  # the world waits this long for every process:
 # on a loaded 2-core machine 500 robots took over 30 s to come up, 1000 over 130 s
 RECORDER_END_S = 30.0  # the recorder's last flush and footer after the run (it drains first)
+ENDPOINT_WAIT_S = 60.0  # the world as router: its endpoint within this (imports, a loaded box)
+ROUTERS = ("world", "launcher")  # which process is the run's Zenoh router
 
 
 class ForkedProc:
@@ -181,6 +188,7 @@ class SpawnConfig:
     quiet: bool = False
     extra_env: dict[str, str] = field(default_factory=dict)
     command_line: str = ""
+    router: str = "world"  # ROUTERS: the world process is the router, or the launcher
 
 
 class Supervisor:
@@ -199,6 +207,8 @@ class Supervisor:
         self.progress: dict[str, Any] | None = None  # the world's last progress status
         self.failed: str | None = None  # the world's "failed" reason
         self.creds = RunCredentials(self.run_id, cfg.spec.n, cfg.spec.processes.shards)
+        self.router_file: Path | None = None  # set: the world opens the router (spawn)
+        self.on_bus: Callable[[str], None] | None = None  # the world's endpoint, once up
 
     def to(self, phase: Phase) -> None:
         self.phase = next_phase(self.phase, phase)
@@ -224,7 +234,12 @@ class Supervisor:
 
     def start_all(self) -> None:
         c, spec = self.cfg, self.cfg.spec
-        world = ["world.node", *self._common_args(access.WORLD), "--out", str(c.out),
+        if spec.processes.zygote:  # its imports and warm-up meanwhile
+            self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
+        serve = self.router_file is not None
+        bus = ["--spec", str(self.spec_path), "--run", self.run_id, "--zenoh-config",
+               str(self.router_file)] if serve else self._common_args(access.WORLD)
+        world = ["world.node", *bus, "--out", str(c.out),
                  "--parent-pid", str(os.getpid()), "--ready-timeout",
                  str(READY_BASE_S + READY_PER_ROBOT_S * spec.n)]
         if spec.record.enabled:
@@ -237,7 +252,26 @@ class Supervisor:
             self.faultctl = FaultControl(self, spec.faults, c.out)
             extra, fds = self.faultctl.world_args()
             world += extra
-        self._start("world", None, world, pass_fds=fds)
+        ep_r = -1
+        if serve:
+            ep_r, ep_w = os.pipe()
+            world += ["--endpoint-fd", str(ep_w)]
+            fds = (*fds, ep_w)
+        try:
+            self._start("world", None, world, pass_fds=fds)
+        finally:
+            if serve:
+                os.close(ep_w)
+        if serve:
+            endpoint = _read_endpoint(ep_r, self.world().proc)
+            if endpoint is None:
+                self.failed = "the world process did not open the run's router"
+                if self.world().proc.poll() is None:
+                    self.world().proc.kill()
+                return
+            self.creds.write_clients(endpoint)
+            if self.on_bus is not None:
+                self.on_bus(endpoint)
         if self.faultctl is not None:
             self.faultctl.world_started()
             env = {**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"}
@@ -264,7 +298,6 @@ class Supervisor:
             for i, argv in robot_args.items():
                 self._start("robot", i, ["agents.node", *argv, "--parent-pid", str(os.getpid())])
         else:
-            self.zygote = Zygote({**os.environ, **c.extra_env, "PYTHONUNBUFFERED": "1"})
             for i, argv in robot_args.items():
                 self.zygote.spawn(i, argv)
             keep = spec.faults.has("restart")  # faults: restarted robots fork from it mid-run
@@ -423,7 +456,8 @@ def _put_status(sup: Supervisor, data: bytes) -> None:
 def spawn(cfg: SpawnConfig) -> int:
     """Run it all; returns the exit code of `launcher spawn` (0 only for a whole run)."""
     from wire import keys
-    from wire.zsession import RouterSecurity, bound_endpoint, open_session, router_config
+    from wire.zsession import (RouterSecurity, bound_endpoint, client_config, open_session,
+                               router_config)
 
     def interrupt(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
@@ -443,18 +477,30 @@ def spawn(cfg: SpawnConfig) -> int:
     acl = None if os.environ.get(ACL_ENV) == "off" else \
         access.acl_config(sup.run_id, access.roster(spec.n, spec.processes.shards),
                           shards=spec.processes.shards)
+    bus: dict[str, Any] = {}  # the launcher's session and its subscriber to the world status
+
+    def follow(session: Any) -> None:
+        bus["session"] = session
+        bus["sub"] = session.declare_subscriber(
+            keys.world_status(sup.run_id), lambda s: _put_status(sup, s.payload.to_bytes()))
+
     try:
-        router = open_session(router_config(
-            security=RouterSecurity(users_file=sup.creds.users_file, acl=acl)))
+        if cfg.router == "launcher":  # the launcher's own session is the router
+            follow(open_session(router_config(
+                security=RouterSecurity(users_file=sup.creds.users_file, acl=acl))))
+            sup.creds.write_clients(bound_endpoint(bus["session"]))
+        else:  # the world's: the launcher is a client of it, once it listens
+            sup.router_file = sup.creds.router_file(acl)
+            sup.on_bus = lambda ep: follow(open_session(client_config(
+                config_file=sup.creds.client_file(access.LAUNCHER))))
     except BaseException:
         sup.creds.close()
         raise
-    sup.creds.write_clients(bound_endpoint(router))
-    sub = router.declare_subscriber(
-        keys.world_status(sup.run_id), lambda s: _put_status(sup, s.payload.to_bytes()))
     bar = Progress(spec.steps, "spawn", enabled=False if cfg.quiet else None)
     interrupted = False
     t0 = time.monotonic()
+    if cfg.router not in ROUTERS:
+        raise ValueError(f"router must be one of {ROUTERS}, not {cfg.router!r}")
     try:
         sup.start_all()
         sup.to(Phase.RUNNING)
@@ -477,10 +523,32 @@ def spawn(cfg: SpawnConfig) -> int:
         time.sleep(0.3)  # robots leave on the world's "done"
         sup.stop_all()
         sup.to(Phase.DONE)
-        sub.undeclare()
-        router.close()
+        if "session" in bus:
+            bus["sub"].undeclare()
+            bus["session"].close()
         sup.creds.close()
     return _finish(sup, cfg, world_rc, interrupted, time.monotonic() - t0)
+
+
+def _read_endpoint(fd: int, world: Any) -> str | None:
+    """The endpoint line the world (the run's router) writes to its pipe; None if it ends
+    or says nothing within ENDPOINT_WAIT_S."""
+    buf = b""
+    deadline = time.monotonic() + ENDPOINT_WAIT_S
+    try:
+        while b"\n" not in buf and time.monotonic() < deadline:
+            r, _, _ = select.select([fd], [], [], 0.2)
+            if r:
+                chunk = os.read(fd, 4096)
+                if not chunk:
+                    break
+                buf += chunk
+            elif world.poll() is not None:
+                break
+    finally:
+        os.close(fd)
+    line = buf.split(b"\n", 1)[0].decode(errors="replace").strip()
+    return line if b"\n" in buf and line.startswith("tcp/") else None
 
 
 CHECK_EVERY_S = 0.2

@@ -1,13 +1,14 @@
 """Who may do what on a run's bus: the identities of a run and the router's access control.
 
-A run's roster is its identities: `world`, `recorder`, `robot-<i>` for each robot id and
-`badactor` (the bad-actor fault: robot-like, no robot of its own); across hosts, each host's
-router `router-<host>` too (launcher/pki.py). The launcher of `launcher spawn` is the router
-itself: its session is local to the router, needs no login and is not filtered. Each gets its own
+A run's roster is its identities: `world`, `recorder`, `robot-<i>` for each robot id,
+`badactor` (the bad-actor fault: robot-like, no robot of its own) and `launcher` (the
+supervisor of `launcher spawn`, which follows the world's status); across hosts, each host's
+router `router-<host>` too (launcher/pki.py). In `launcher spawn` the run's router is the
+world process itself (or, `--bus-router launcher`, the launcher): the router's own session is
+local, needs no login and is not filtered. Each gets its own
 credentials (usrpwd, or a TLS certificate whose common name is the identity) and the rights
 below, nothing else: Zenoh `access_control`, default deny, ingress (what it may send) and
-egress (what the router may hand it). docs/security.md explains the table; the router's own
-session (the launcher in `launcher spawn`) is local and not filtered.
+egress (what the router may hand it). docs/security.md explains the table.
 
 | identity | may put | may subscribe | liveliness token | liveliness subscribe |
 |---|---|---|---|---|
@@ -16,6 +17,7 @@ session (the launcher in `launcher spawn`) is local and not filtered.
 |  |  | robot/*/status |  | alive/recorder |
 | recorder | - | world/tick, world/status | alive/recorder | alive/** |
 | badactor | - | world/status | - | - |
+| launcher | - | world/status | - | - |
 | shard-s | robot/*/in, shard/*/from/s, | robot/*/out, world/shards, | alive/shard/s | |
 |  | shard/s/report | shard/s/from/*, world/status |  | alive/robot/*, alive/world |
 | world, shards > 1 | + world/shards | + shard/*/report | | + alive/shard/* |
@@ -31,7 +33,7 @@ from typing import Any
 
 from wire import keys
 
-WORLD, RECORDER, BADACTOR = "world", "recorder", "badactor"
+WORLD, RECORDER, BADACTOR, LAUNCHER = "world", "recorder", "badactor", "launcher"
 ALL_MESSAGES = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
                 "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"]
 
@@ -47,7 +49,7 @@ def shard_user(sid: int) -> str:
 def roster(n: int, shards: int = 1) -> list[str]:
     """Every process identity of a run of n robots (routers apart); with world shards
     (shards > 1) one identity per shard too."""
-    return [WORLD, RECORDER, BADACTOR, *(robot_user(i) for i in range(n)),
+    return [WORLD, RECORDER, BADACTOR, LAUNCHER, *(robot_user(i) for i in range(n)),
             *(shard_user(s) for s in range(shards if shards > 1 else 0))]
 
 
@@ -94,7 +96,7 @@ def rights(run: str, who: str, shards: int = 1) -> Rights:
     if who == RECORDER:
         return Rights(sub=(keys.world_tick(run), keys.world_status(run)),
                       token=(keys.alive_recorder(run),), alive_sub=(keys.all_alive(run),))
-    if who == BADACTOR:
+    if who in (BADACTOR, LAUNCHER):
         return Rights(sub=(keys.world_status(run),))
     raise ValueError(f"no such identity {who!r}")
 

@@ -58,25 +58,35 @@ class RouterSecurity:
     tls: TlsFiles | None = None
 
 
+def router_json(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = (),
+                security: RouterSecurity | None = None) -> str:
+    """The Zenoh config of a router listening on `listen`; with `connect`, meshed with the
+    routers there (router to router, Zenoh's own link-state routing: docs/protocol.md). As a
+    file (`write_private`: it names the password file and holds the ACL), a process opens it
+    as a router by path (--zenoh-config): the world of `launcher spawn` is the run's router."""
+    sec = security or RouterSecurity()
+    cfg: dict[str, Any] = {"mode": "router", "listen": {"endpoints": [listen]},
+                           "connect": {"endpoints": list(connect)},
+                           "adminspace": {"enabled": True}}  # to read back the port bound
+    transport: dict[str, Any] = {}
+    if sec.users_file is not None:
+        transport["auth"] = {"usrpwd": {"dictionary_file": str(sec.users_file)}}
+    if sec.tls is not None:
+        transport["link"] = {"tls": sec.tls.config()}
+    if transport:
+        cfg["transport"] = transport
+    if sec.acl is not None:
+        cfg["access_control"] = sec.acl
+    return json.dumps(cfg, indent=1) + "\n"
+
+
 def router_config(listen: str = "tcp/127.0.0.1:0", connect: Sequence[str] = (),
                   security: RouterSecurity | None = None) -> Any:
-    """A router listening on `listen`; with `connect`, meshed with the routers there
-    (router to router, Zenoh's own link-state routing: docs/protocol.md)."""
+    """A router's zenoh.Config (`router_json`), opened in this process."""
     import zenoh
 
-    cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"router"')
-    cfg.insert_json5("listen/endpoints", json.dumps([listen]))
-    cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    cfg.insert_json5("adminspace/enabled", "true")  # to read back the port bound
+    cfg = zenoh.Config.from_json5(router_json(listen, connect, security))
     _common(cfg)
-    sec = security or RouterSecurity()
-    if sec.users_file is not None:
-        cfg.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(sec.users_file)))
-    if sec.tls is not None:
-        cfg.insert_json5("transport/link/tls", json.dumps(sec.tls.config()))
-    if sec.acl is not None:
-        cfg.insert_json5("access_control", json.dumps(sec.acl))
     return cfg
 
 
@@ -106,7 +116,8 @@ def write_private(path: Path, text: str) -> Path:
 
 
 def client_config(connect: str | None = None, config_file: Path | None = None) -> Any:
-    """Client mode towards `connect` (tcp/HOST:PORT), or a user's Zenoh config file."""
+    """Client mode towards `connect` (tcp/HOST:PORT), or a Zenoh config file (a client's,
+    or a router's: `router_json`)."""
     import zenoh
 
     if config_file is not None:

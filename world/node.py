@@ -57,6 +57,7 @@ class WorldNodeConfig:
     parent_pid: int | None
     wait_recorder: bool = False  # also wait for the recorder's token before the first tick
     control_fd: int | None = None  # pipe to the launcher for process-level fault actions
+    endpoint_fd: int | None = None  # the world is the run's router: its endpoint goes here
 
 
 def parse(argv: list[str] | None) -> WorldNodeConfig:
@@ -69,11 +70,16 @@ def parse(argv: list[str] | None) -> WorldNodeConfig:
                    help="start ticking only once the recorder (world.recorder) is on the bus")
     p.add_argument("--control-fd", type=int, default=None,
                    help="pipe to the launcher for process-level fault actions")
+    p.add_argument("--endpoint-fd", type=int, default=None,
+                   help="--zenoh-config is a router's (the world is the run's router): write "
+                   "the tcp endpoint it listens on to this pipe")
     a = p.parse_args(argv)
     check_bus_arguments(p, a)
+    if a.endpoint_fd is not None and a.zenoh_config is None:
+        p.error("--endpoint-fd needs --zenoh-config (a router's config)")
     return WorldNodeConfig(load_spec(p, a.spec), keys.check_run_id(a.run), a.connect,
                            a.zenoh_config, a.out, a.ready_timeout, a.parent_pid,
-                           a.wait_recorder, a.control_fd)
+                           a.wait_recorder, a.control_fd, a.endpoint_fd)
 
 
 class Control:
@@ -199,8 +205,10 @@ class BusExchange:
         t_take = time.monotonic()
         outs = self.mail.take(tick, realtime=self.period is not None,
                               alive=alive & self.liveness())
-        self.counters.tally(tick, alive, outs)
+        missing = self.counters.tally(tick, alive, outs)
         self.timeline.add(t_open, t_sent, self.mail.last_answer(tick), t_take)
+        if missing:
+            self.timeline.late.append([tick, missing])
         return outs
 
     def undeclare(self) -> None:
@@ -216,11 +224,15 @@ class Timeline:
     """Where each tick's time went, on the world's clock: the gap from the previous tick's
     integration to this one's first inbox (integration, faults, sensing, encoding), the
     puts of the inboxes, the last outbox filed in time, and the window the robots had (first
-    inbox to integration). summary.json `timeline`: p50 / p90 / max of each, in ms."""
+    inbox to integration). summary.json `timeline`: p50 / p90 / max of each, in ms, and
+    `late`: [tick, robots missing] of each late tick (the first LATE_LISTED)."""
+
+    LATE_LISTED = 2000
 
     def __init__(self) -> None:
         self.rows: list[tuple[float, float, float, float]] = []
         self.prev_take: float | None = None
+        self.late: list[list[int]] = []
 
     def add(self, t_open: float, t_sent: float, t_last: float | None, t_take: float) -> None:
         gap = math.nan if self.prev_take is None else t_open - self.prev_take
@@ -228,12 +240,13 @@ class Timeline:
         self.rows.append((gap, t_sent - t_open, last, t_take - t_open))
         self.prev_take = t_take
 
-    def summary(self) -> dict[str, dict[str, float | None]]:
-        out: dict[str, dict[str, float | None]] = {}
+    def summary(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
         for j, name in enumerate(("gap_ms", "publish_ms", "last_answer_ms", "window_ms")):
             xs = sorted(1e3 * r[j] for r in self.rows if r[j] == r[j])
             out[name] = {"p50": _q(xs, 0.5), "p90": _q(xs, 0.9),
                          "max": xs[-1] if xs else None}
+        out["late"] = self.late[:self.LATE_LISTED]
         return out
 
 
@@ -385,6 +398,8 @@ def run(cfg: WorldNodeConfig) -> int:
     spec = cfg.spec
     loop = TickLoop(spec, cfg.out, "distributed")
     session = open_session(client_config(cfg.connect, cfg.zenoh_config))
+    if cfg.endpoint_fd is not None:  # the run's router: tell the launcher where it listens
+        _tell_endpoint(cfg.endpoint_fd, session)
     block = zenoh.CongestionControl.BLOCK
     status_pub = session.declare_publisher(keys.world_status(cfg.run), congestion_control=block)
 
@@ -426,6 +441,8 @@ def run(cfg: WorldNodeConfig) -> int:
             return 2
         return _tick(cfg, loop, ex, TruthSink(truth_pub, ex), stop, status, ready_s)
     finally:
+        if cfg.endpoint_fd is not None:  # the bus goes with this session: let it drain
+            _linger(ex, stop)
         ex.undeclare()
         for obj in (token, *subs, truth_pub, status_pub):
             try:
@@ -433,6 +450,27 @@ def run(cfg: WorldNodeConfig) -> int:
             except Exception:  # noqa: BLE001
                 pass
         session.close()
+
+
+ROUTER_LINGER_S = 2.0  # the world as router: at most this long for the robots to leave
+
+
+def _tell_endpoint(fd: int, session: Any) -> None:
+    from wire.zsession import bound_endpoint
+
+    with open(fd, "w") as f:
+        f.write(bound_endpoint(session) + "\n")
+
+
+def _linger(ex: BusExchange, stop: Any) -> None:
+    """The world is the run's router: before its session (the bus) closes, let what it
+    published last (the "done", the last truth) reach everyone. The robots leave on the
+    "done": once their tokens are gone (or ROUTER_LINGER_S), the recorder and the launcher,
+    served in the same rounds, have had theirs too."""
+    deadline = time.monotonic() + ROUTER_LINGER_S
+    while ex.live() and time.monotonic() < deadline and not stop.is_set():
+        time.sleep(0.01)
+    time.sleep(0.05)
 
 
 def _wait_ready(cfg: WorldNodeConfig, ex: BusExchange, recorder_up: threading.Event,
