@@ -427,6 +427,23 @@ def test_paused_and_restarted_robots_rejoin(tmp_path: Path) -> None:
     assert paused == []  # a stopped process sends nothing
 
 
+def test_a_pause_longer_than_the_lease_is_waited_for_on_resume(tmp_path: Path) -> None:
+    """Stopped for 3 s (300 ticks at 100 Hz), robot 2's 2 s Zenoh lease expires and its
+    token goes; at the resume the world waits for the token to come back (its session
+    reconnects: a few ticks at 100 Hz) before tick 320 goes on, instead of ticking on
+    without the robot (a lockstep run under load did that: it lost bit-equality)."""
+    plan = tmp_path / "p.toml"
+    plan.write_text('[[fault]]\nkind = "pause"\nids = [2]\nstep = 20\nuntil = 320\n')
+    rc, s, err = spawn(tmp_path / "o", "--n", "4", "--steps", "360", "--seed", "2", "--rate",
+                       "100", "--scenario", str(plan))
+    assert rc == 0, err
+    ev2 = [(e["event"], e["tick"]) for e in s["liveliness_events"] if e["robot"] == 2]
+    assert ev2[0] == ("up", 0) and ev2[1][0] == "down" and 20 <= ev2[1][1] < 320, ev2
+    assert ev2[2] == ("up", 320), ev2  # back while the world waited at the resume tick
+    (resume,) = [e for e in s["events"] if e["kind"] == "resume"]
+    assert "not_up" not in resume["detail"]
+
+
 def test_partition_cuts_every_delivery_between_groups(tmp_path: Path) -> None:
     """An observer on the bus reads every inbox: no broadcast crosses the cut while it lasts;
     each part has one leader while split, and the healed swarm one in all."""

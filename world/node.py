@@ -164,19 +164,28 @@ class BusExchange:
 
     def _act(self, ev: dict[str, Any]) -> None:
         """Carry out a process-level fault: tell the launcher; at a restart, wait for the
-        fresh robots' liveliness tokens (lockstep must not step them before they listen)."""
+        fresh robots' liveliness tokens (lockstep must not step them before they listen);
+        at a resume, for the tokens of the resumed robots whose lease expired while they
+        were stopped (a pause longer than wire.zsession.LEASE_MS: their session comes
+        back and declares them again)."""
         live = self.liveness
         ups = {i: live.up_count(i) for i in ev["ids"]}
         ev["detail"]["signalled"] = self.control.send(ev)
         self.status("fault", **ev)
         print(f"world: {describe_event(ev)}", file=sys.stderr)
-        if ev["kind"] != "restart" or not ev["detail"]["signalled"]:
+        if ev["kind"] not in ("restart", "resume") or not ev["detail"]["signalled"]:
             return
+
+        def missing() -> list[int]:
+            if ev["kind"] == "resume":
+                return sorted(set(ev["ids"]) - live())
+            return [i for i in ev["ids"] if live.up_count(i) <= ups[i]]
+
         deadline = time.monotonic() + self.cfg.ready_timeout_s
-        while any(live.up_count(i) <= ups[i] for i in ev["ids"]) and not self.stop.is_set():
+        while missing() and not self.stop.is_set():
             if time.monotonic() > deadline:
-                ev["detail"]["not_up"] = [i for i in ev["ids"] if live.up_count(i) <= ups[i]]
-                print(f"world: restarted robots {ev['detail']['not_up']} not up",
+                ev["detail"]["not_up"] = missing()
+                print(f"world: {ev['kind']} of robots {ev['detail']['not_up']}: not up",
                       file=sys.stderr)
                 return
             time.sleep(0.005)
