@@ -62,12 +62,35 @@ def parse(argv: list[str] | None) -> NodeConfig:
                       a.restarted, a.idle_timeout, a.parent_pid)
 
 
+ROBOT_NICE = 5  # a robot runs this much nicer than its launcher (docs/performance.md)
+NICE_ENV = "BSO_ROBOT_NICE"  # benchmarks: another increment (0: the world's priority)
+
+
+def lower_priority(by: int | None = None) -> None:
+    """Yield the CPU to the world: in real time the world's part of a tick (integration,
+    sensing, the inboxes' puts) is on every robot's critical path, and at equal priority the
+    first robots woken share the cores with it while it still puts the others' inboxes.
+    Called before Zenoh starts its threads, which inherit it (Linux nice is per thread).
+    Never raises the priority; changes no result (lockstep waits for every robot)."""
+    if by is None:
+        try:
+            by = max(0, int(os.environ.get(NICE_ENV, ROBOT_NICE)))
+        except ValueError:
+            by = ROBOT_NICE
+    try:
+        if by:
+            os.nice(by)
+    except OSError:
+        pass
+
+
 def run(cfg: NodeConfig) -> int:
     import zenoh
 
     from wire.zsession import client_config, lean_runtime, open_session
 
     lean_runtime()
+    lower_priority()
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     try:  # the run's controller, imported here (a zygote's fork too: after the fork)

@@ -17,7 +17,6 @@ import secrets
 import shutil
 import tempfile
 from pathlib import Path
-
 from typing import Any
 
 from wire.access import roster

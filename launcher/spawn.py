@@ -22,9 +22,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from collections.abc import Callable
 from typing import Any
 
 from launcher.busauth import RunCredentials
@@ -456,8 +456,13 @@ def _put_status(sup: Supervisor, data: bytes) -> None:
 def spawn(cfg: SpawnConfig) -> int:
     """Run it all; returns the exit code of `launcher spawn` (0 only for a whole run)."""
     from wire import keys
-    from wire.zsession import (RouterSecurity, bound_endpoint, client_config, open_session,
-                               router_config)
+    from wire.zsession import (
+        RouterSecurity,
+        bound_endpoint,
+        client_config,
+        open_session,
+        router_config,
+    )
 
     def interrupt(signum: int, frame: object) -> None:
         raise KeyboardInterrupt

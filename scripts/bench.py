@@ -77,8 +77,8 @@ def descendants(root: int) -> dict[int, int]:
 
 
 def role(pid: int, launcher: int) -> str:
-    if pid == launcher:
-        return "launcher + router"
+    if pid == launcher:  # with --bus-router launcher, the router too
+        return "launcher"
     try:
         cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
         ppid = _stat(pid)
@@ -273,6 +273,7 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
     for r in range(reps):  # interleaved: one of each per round
         ceil, ceil_cpu = ceiling(ceiling_path, N_LOCKSTEP, CEILING_TICKS, size_in, size_out)
         sp = launch("spawn", N_LOCKSTEP, TICKS, [], sample=True)
+        hop = launch("spawn", N_LOCKSTEP, TICKS, ["--bus-router", "launcher"], sample=True)
         sim = launch("simulate", N_LOCKSTEP, TICKS, [], sample=True)
         tps, stps = sp["timing"]["steps_per_s"], sim["timing"]["steps_per_s"]
         sim_split = sim["cpu_split"]
@@ -280,14 +281,19 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
         sim_cpu = 1e3 * sum(sim_split.values()) / sim_win / stps if sim_win else float("nan")
         split = sp["cpu_split"]
         win = split.pop("_window_s", 0.0)
+        htps = hop["timing"]["steps_per_s"]
+        hsplit = hop["cpu_split"]
+        hwin = hsplit.pop("_window_s", 0.0)
         runs.append({"ceiling": ceil, "ceiling_cpu_ms": ceil_cpu, "spawn": tps,
                      "simulate": stps, "simulate_cpu_ms": sim_cpu, "ratio": tps / stps,
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}, "cpu_ms_per_tick": {k: 1e3 * v / win / tps
-                                                  for k, v in split.items()} if win else {}})
-        print(f"round {r + 1}: ceiling {ceil:.0f}, spawn {tps:.0f}, simulate {stps:.0f} "
-              f"ticks/s, ratio {tps / stps:.2f}, CPU % of a core "
-              f"{ {k: round(v) for k, v in runs[-1]['cpu_core_pct'].items()} }", flush=True)
+                                                  for k, v in split.items()} if win else {},
+                     "launcher_router": htps, "launcher_router_cpu_ms_per_tick": {
+                         k: 1e3 * v / hwin / htps for k, v in hsplit.items()} if hwin else {}})
+        print(f"round {r + 1}: ceiling {ceil:.0f}, spawn {tps:.0f} (launcher as router "
+              f"{htps:.0f}), simulate {stps:.0f} ticks/s, ratio {tps / stps:.2f}, CPU % of a "
+              f"core { {k: round(v) for k, v in runs[-1]['cpu_core_pct'].items()} }", flush=True)
     return {"n": N_LOCKSTEP, "ticks": TICKS, "inbox_bytes": size_in,
             "outbox_bytes": size_out, "runs": runs}
 
@@ -340,30 +346,35 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
     runs, cores = ls["runs"], os.cpu_count() or 1
     sim_ms = statistics.median(r["simulate_cpu_ms"] for r in runs)
     ceil_ms = statistics.median(r["ceiling_cpu_ms"] for r in runs)
-    router_ms = statistics.median(r["cpu_ms_per_tick"].get("launcher + router", 0.0)
-                                  for r in runs if r["cpu_ms_per_tick"])
     spawn_ms = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs
                                  if r["cpu_ms_per_tick"])
+    hop_ms = statistics.median(sum(r["launcher_router_cpu_ms_per_tick"].values()) for r in runs
+                               if r.get("launcher_router_cpu_ms_per_tick"))
     budget = cores * sim_ms / 1.2  # CPU per tick at 1.2 x simulate, every core busy
-    floor = sim_ms + ceil_ms + router_ms
+    floor = sim_ms + ceil_ms
     return [
         f"Can lockstep reach 1.2 x simulate with one process per robot on {cores} cores? "
         f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic and the "
         f"codecs: its process's CPU over its steady state). At 1.2 x simulate, with all "
         f"{cores} cores busy all the time, a spawn tick may cost {cores} x {sim_ms:.2f} / "
-        f"1.2 = {budget:.2f} ms of CPU in all. It costs at least the same logic and codecs, "
+        f"1.2 = {budget:.2f} ms of CPU in all. It costs at least the same logic and codecs "
         f"plus the bare exchange of the same messages ({ceil_ms:.2f} ms of CPU per tick in "
         "the ceiling, whose robots neither decode nor compute and whose world is the "
-        f"router), plus spawn's separate router hop ({router_ms:.2f} ms, launcher + router "
-        f"above): {floor:.2f} ms, "
+        f"router, as spawn's now is): {floor:.2f} ms, "
         + (f"over the budget: 1.2 x is out of reach with one process and one Zenoh session "
            f"per robot on {cores} cores, whatever the robot code does"
-           if floor > budget else "under the budget, so 1.2 x is possible in principle")
-        + f". spawn itself measured {spawn_ms:.2f} ms of CPU per tick (the table above): "
-        f"packed perfectly onto the cores that is at most {cores * 1e3 / spawn_ms:.0f} "
-        f"ticks/s, {cores * sim_ms / spawn_ms:.2f} x simulate. On a loaded machine the "
-        "measured ratio flatters spawn: its ~25 processes get a larger share of the "
-        "contended cores than simulate's one."]
+           if floor > budget else "under the budget by "
+           f"{budget - floor:.2f} ms, so 1.2 x is not ruled out by this floor: what stands "
+           "in the way is what spawn spends above it")
+        + f". spawn itself measured {spawn_ms:.2f} ms of CPU per tick (the table above; "
+        f"{hop_ms:.2f} ms with the launcher as the router, `--bus-router launcher`, the "
+        "layout before): packed perfectly onto the cores that is at most "
+        f"{cores * 1e3 / spawn_ms:.0f} ticks/s, {cores * sim_ms / spawn_ms:.2f} x simulate, "
+        f"and {spawn_ms - floor:.2f} ms per tick above the floor, "
+        f"{(spawn_ms - floor) / ls['n']:.2f} ms per robot process (a process woken per "
+        "message, with cold caches, against one process stepping all robots hot in "
+        "simulate). On a loaded machine the measured ratio flatters spawn: its ~25 "
+        "processes get a larger share of the contended cores than simulate's one."]
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
@@ -373,7 +384,7 @@ def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
 def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float) -> None:
     runs = ls["runs"]
     held = [r["n"] for r in rt if r["late_share"] < 0.01]
-    roles = ["world", "robots", "launcher + router", "zygote"]
+    roles = ["world", "robots", "launcher", "zygote"]
     lines = [
         "# Performance of the distributed emulator", "",
         f"Machine: {machine()}.",
@@ -392,17 +403,20 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
         f"(/work/shared/tools/zenoh_ceiling.py), at this run's mean sizes: inbox "
         f"{ls['inbox_bytes']} B, outbox {ls['outbox_bytes']} B.", "",
         "| round | bare ceiling ticks/s | its CPU ms per tick | spawn lockstep ticks/s | "
-        "simulate steps/s | spawn / simulate |",
-        "|---|---|---|---|---|---|",
+        "same, launcher as router | simulate steps/s | spawn / simulate |",
+        "|---|---|---|---|---|---|---|",
     ]
     for i, r in enumerate(runs, 1):
         lines.append(f"| {i} | {r['ceiling']:.0f} | {r['ceiling_cpu_ms']:.2f} | "
-                     f"{r['spawn']:.0f} | {r['simulate']:.0f} | {r['ratio']:.2f} |")
+                     f"{r['spawn']:.0f} | {r.get('launcher_router', 0):.0f} | "
+                     f"{r['simulate']:.0f} | {r['ratio']:.2f} |")
     lines += ["", f"Median (range): spawn / simulate {_span([r['ratio'] for r in runs], '{:.2f}')}"
               f"; spawn / bare ceiling "
               f"{_span([r['spawn'] / r['ceiling'] for r in runs], '{:.2f}')}.", "",
               "CPU of `launcher spawn` by process, over the steady state (utime + stime "
-              "deltas from /proc/PID/stat), per round: % of one core, and ms per tick.", "",
+              "deltas from /proc/PID/stat), per round: % of one core, and ms per tick. The "
+              "world process is the run's Zenoh router (its CPU includes the routing); the "
+              "launcher is one more client, following the world's status.", "",
               "| round | " + " | ".join(roles) + " |", "|---|" + "---|" * len(roles)]
     for i, r in enumerate(runs, 1):
         cells = [f"{r['cpu_core_pct'].get(k, 0):.0f} % / {r['cpu_ms_per_tick'].get(k, 0):.2f}"
@@ -413,7 +427,8 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
               "one integrated while some live robot's outbox was missing).", "",
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
-              "| PSS per robot, mean / max (MB) | CPU % of a core: world, robots, launcher |",
+              "| PSS per robot, mean / max (MB) | CPU % of a core: world (router), robots, "
+              "launcher |",
               "|---|---|---|---|---|---|---|---|"]
     tl_rows = ["", "Where a tick's time went (summary.json `timeline`, the world's clock, ms, "
                "p50 / p90): the gap from the previous integration to the first inbox, the "
@@ -426,7 +441,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
         lines.append(f"| {r['n']} | {r['ticks']} | {r['late_ticks']} | "
                      f"{100 * r['late_share']:.1f} % | {r['late_msgs']} | {r['startup_s']:.2f} | "
                      f"{pss} | {c.get('world', 0):.0f}, {c.get('robots', 0):.0f}, "
-                     f"{c.get('launcher + router', 0):.0f} |")
+                     f"{c.get('launcher', 0):.0f} |")
         tl = r.get("timeline", {})
 
         def pq(name: str, tl: dict[str, Any] = tl) -> str:
