@@ -64,22 +64,26 @@ def parse(argv: list[str] | None) -> NodeConfig:
 
 ROBOT_NICE = 5  # a robot runs this much nicer than its launcher (docs/performance.md)
 NICE_ENV = "BSO_ROBOT_NICE"  # benchmarks: another increment (0: the world's priority)
+SCHED_ENV = "BSO_ROBOT_SCHED"  # benchmarks: "normal" keeps SCHED_OTHER (default SCHED_BATCH)
 
 
-def lower_priority(by: int | None = None) -> None:
+def lower_priority() -> None:
     """Yield the CPU to the world: in real time the world's part of a tick (integration,
-    sensing, the inboxes' puts) is on every robot's critical path, and at equal priority the
-    first robots woken share the cores with it while it still puts the others' inboxes.
-    Called before Zenoh starts its threads, which inherit it (Linux nice is per thread).
-    Never raises the priority; changes no result (lockstep waits for every robot)."""
-    if by is None:
-        try:
-            by = max(0, int(os.environ.get(NICE_ENV, ROBOT_NICE)))
-        except ValueError:
-            by = ROBOT_NICE
+    sensing, the inboxes' puts) is on every robot's critical path, and the robots woken by
+    the first inboxes took the cores from the world while it still put the others' (its
+    main thread waited on the run queue ~10 times as long as it ran). SCHED_BATCH: a robot
+    woken does not preempt the running world; nice ROBOT_NICE: a smaller share against it.
+    Called before Zenoh starts its threads, which inherit both (per thread on Linux).
+    Never raises a priority; changes no result (lockstep waits for every robot)."""
+    try:
+        by = max(0, int(os.environ.get(NICE_ENV, ROBOT_NICE)))
+    except ValueError:
+        by = ROBOT_NICE
     try:
         if by:
             os.nice(by)
+        if os.environ.get(SCHED_ENV, "batch") == "batch" and hasattr(os, "SCHED_BATCH"):
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
     except OSError:
         pass
 

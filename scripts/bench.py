@@ -143,12 +143,13 @@ class Sampler(threading.Thread):
         return out
 
 
-def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False
-           ) -> dict[str, Any]:
+def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False,
+           env: dict[str, str] | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         p = subprocess.Popen([sys.executable, "-m", "launcher.cli", cmd, "--n", str(n),
                               "--steps", str(steps), "--out", tmp, "--quiet", "--no-record",
                               *extra], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             env={**os.environ, **(env or {})},
                              stderr=subprocess.PIPE, text=True)
         sampler = Sampler(p, n if cmd == "spawn" else 0)  # simulate: one process
         if sample:
@@ -298,23 +299,39 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
             "outbox_bytes": size_out, "runs": runs}
 
 
+EQUAL_PRIORITY = {"BSO_ROBOT_NICE": "0", "BSO_ROBOT_SCHED": "normal"}  # agents/node.py
+RT_EQUAL_N = 201  # also run at equal priority: what yielding to the world buys
+
+
 def realtime(sizes: list[int]) -> list[dict[str, Any]]:
     rows = []
-    for n in sizes:
-        s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True)
+    runs = [(n, False) for n in sizes]
+    if RT_EQUAL_N in sizes:
+        runs.insert(sizes.index(RT_EQUAL_N) + 1, (RT_EQUAL_N, True))
+    for n, equal in runs:
+        s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True,
+                   env=EQUAL_PRIORITY if equal else None)
         m = s["messages"]
         split = s["cpu_split"]
         win = split.pop("_window_s", 0.0)
-        rows.append({"n": n, "ticks": s["steps"], "late_ticks": m["late_ticks"],
+        rows.append({"n": n, "equal_priority": equal, "ticks": s["steps"],
+                     "late_ticks": m["late_ticks"],
                      "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
                      "startup_s": s["startup_s"], "pss_kb": s["pss_kb"],
                      "timeline": s.get("timeline", {}),
+                     "late_mod6": [sum(1 for k, _ in s.get("timeline", {}).get("late", [])
+                                       if k % 6 == j) for j in range(6)],
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}})
         r = rows[-1]
+        if equal:
+            print(f"N={n} at 10 Hz, robots at the world's priority: {m['late_ticks']} late",
+                  flush=True)
+            continue
         print(f"N={n} at 10 Hz: {m['late_ticks']} of {s['steps']} ticks late "
               f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
-        if r["late_share"] >= 0.01 and len(rows) > 1 and rows[-2]["late_share"] >= 0.01:
+        mine = [x for x in rows if not x["equal_priority"]]
+        if r["late_share"] >= 0.01 and len(mine) > 1 and mine[-2]["late_share"] >= 0.01:
             break  # two sizes in a row missed: larger ones will too
     return rows
 
@@ -377,13 +394,48 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
         "processes get a larger share of the contended cores than simulate's one."]
 
 
+def hop_lines(ls: dict[str, Any]) -> list[str]:
+    """What the router hop cost, from this run's rounds (medians)."""
+    runs = [r for r in ls["runs"] if r["cpu_ms_per_tick"]
+            and r.get("launcher_router_cpu_ms_per_tick")]
+    if not runs:
+        return []
+    world = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs)
+    hop = statistics.median(sum(r["launcher_router_cpu_ms_per_tick"].values()) for r in runs)
+    la = statistics.median(r["launcher_router_cpu_ms_per_tick"].get("launcher", 0.0)
+                           for r in runs)
+    return [
+        "- The world process is the run's Zenoh router (launcher/spawn.py): every message "
+        "goes straight between a robot and the world. With the launcher as the router "
+        f"(`--bus-router launcher`, the layout before) a tick cost {hop:.2f} ms of CPU in "
+        f"all (the launcher and its router {la:.2f} ms) against {world:.2f} ms, and "
+        f"{statistics.median(r['launcher_router'] for r in runs):.0f} against "
+        f"{statistics.median(r['spawn'] for r in runs):.0f} ticks/s (medians of the rounds)."]
+
+
+def mod6_lines(rt: list[dict[str, Any]]) -> list[str]:
+    """Do late ticks bunch on a phase of the tuner's 6-step cycle? (this run's counts)"""
+    rows = [r for r in rt if sum(r.get("late_mod6", [])) >= 12 and not r.get("equal_priority")]
+    if not rows:
+        return []
+    parts = [f"N = {r['n']}: {', '.join(map(str, r['late_mod6']))}" for r in rows]
+    return ["- The tuner updates every 6 of a robot's steps (agents/tuner.py `update_every`), "
+            "a CPU burst on those steps; late ticks by tick mod 6 (the table's last column; "
+            f"{'; '.join(parts)}) show whether they bunch on one phase of that cycle "
+            "(staggering the tuner would change the paper's results, so it is not done)."]
+
+
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
     return f"{fmt.format(statistics.median(xs))} ({fmt.format(min(xs))}-{fmt.format(max(xs))})"
 
 
+def eq(r: dict[str, Any]) -> str:
+    return " (robots at the world's priority)" if r.get("equal_priority") else ""
+
+
 def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float) -> None:
     runs = ls["runs"]
-    held = [r["n"] for r in rt if r["late_share"] < 0.01]
+    held = [r["n"] for r in rt if r["late_share"] < 0.01 and not r.get("equal_priority")]
     roles = ["world", "robots", "launcher", "zygote"]
     lines = [
         "# Performance of the distributed emulator", "",
@@ -398,7 +450,9 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
                                      > (os.cpu_count() or 1) else "."), "",
         f"## Lockstep at N = {ls['n']} ({ls['ticks']} ticks, no recording)", "",
         f"{len(runs)} rounds, interleaved; each round runs the bare ceiling, `launcher spawn` "
-        "and `launcher simulate` once. The bare ceiling is a world (router) and N client "
+        "(the world is the router), the same with `--bus-router launcher` (the launcher is "
+        "the router: one more hop per message, the layout before) and `launcher simulate` "
+        "once. The bare ceiling is a world (router) and N client "
         "processes exchanging one message each way per tick with no work "
         f"(/work/shared/tools/zenoh_ceiling.py), at this run's mean sizes: inbox "
         f"{ls['inbox_bytes']} B, outbox {ls['outbox_bytes']} B.", "",
@@ -425,7 +479,10 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
     lines += ["", *bound_lines(ls)]
     lines += ["", "## Real time (`--rate 10`, no recording)", "",
               f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
-              "one integrated while some live robot's outbox was missing).", "",
+              "one integrated while some live robot's outbox was missing). The row marked "
+              "'robots at the world's priority' ran with BSO_ROBOT_NICE=0 "
+              "BSO_ROBOT_SCHED=normal (agents/node.py), the others with the default (robots "
+              "nice 5 and SCHED_BATCH).", "",
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
               "| PSS per robot, mean / max (MB) | CPU % of a core: world (router), robots, "
               "launcher |",
@@ -434,11 +491,12 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
                "p50 / p90): the gap from the previous integration to the first inbox, the "
                "inboxes' puts, the last outbox in time after the first inbox, and the robots' "
                "window (first inbox to integration).", "",
-               "| N | gap | puts | last answer | window |", "|---|---|---|---|---|"]
+               "| N | gap | puts | last answer | window | late ticks by tick mod 6 |",
+               "|---|---|---|---|---|---|"]
     for r in rt:
         p, c = r["pss_kb"], r["cpu_core_pct"]
         pss = f"{statistics.mean(p) / 1024:.1f} / {max(p) / 1024:.1f}" if p else "-"
-        lines.append(f"| {r['n']} | {r['ticks']} | {r['late_ticks']} | "
+        lines.append(f"| {r['n']}{eq(r)} | {r['ticks']} | {r['late_ticks']} | "
                      f"{100 * r['late_share']:.1f} % | {r['late_msgs']} | {r['startup_s']:.2f} | "
                      f"{pss} | {c.get('world', 0):.0f}, {c.get('robots', 0):.0f}, "
                      f"{c.get('launcher', 0):.0f} |")
@@ -447,8 +505,9 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
         def pq(name: str, tl: dict[str, Any] = tl) -> str:
             d = tl.get(name) or {}
             return " / ".join("-" if d.get(q) is None else f"{d[q]:.1f}" for q in ("p50", "p90"))
-        tl_rows.append(f"| {r['n']} | {pq('gap_ms')} | {pq('publish_ms')} | "
-                       f"{pq('last_answer_ms')} | {pq('window_ms')} |")
+        mod6 = ", ".join(map(str, r.get("late_mod6", [])))
+        tl_rows.append(f"| {r['n']}{eq(r)} | {pq('gap_ms')} | {pq('publish_ms')} | "
+                       f"{pq('last_answer_ms')} | {pq('window_ms')} | {mod6} |")
     lines += tl_rows
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
               f"{max(held) if held else 'none'}.", "",
@@ -466,6 +525,17 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "context switches fell by 40 %). The world keeps Zenoh's default runtime and "
               "its outbox callback on a Python thread: filed on the receive thread, the "
               "world's CPU per tick rose (GIL waits).",
+              *hop_lines(ls),
+              "- Robot processes run 5 nicer than the launcher and the world, under "
+              "SCHED_BATCH (agents/node.py `lower_priority`; BSO_ROBOT_NICE=0 "
+              "BSO_ROBOT_SCHED=normal for equal priority, the marked row): the world's part of "
+              "a tick (integration, sensing, the inboxes' puts) is on every robot's critical "
+              "path, and the robots woken by the first inboxes took the cores from the world "
+              "while it still put the others' (measured at N = 201 on the loaded machine, "
+              "/proc/thread-self/schedstat around the put loop: ~10 us of CPU per put against "
+              "~90-140 us waiting on the run queue). A SCHED_BATCH thread woken does not "
+              "preempt the running one. Lockstep results are the same (it waits for every "
+              "robot); under `nice -n 19` (tests) all run at 19 and only SCHED_BATCH is left.",
               "- The world scores tick k (RunLog, leader trace, the truth message) after it "
               "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
               "real time is the period less the integration and the next inboxes only.",
@@ -476,12 +546,18 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "in its main thread ~0.17 ms robot logic, ~0.1 ms decoding and checking the "
               "inbox, ~0.04 ms the put, ~0.01 ms encoding (thread CPU time per step, N = 51); "
               "Zenoh's thread ~0.18 ms. N robots need N x that per period on the cores the "
-              "world, the router and any other load leave; when they do not fit, the last "
-              "answers slide past the window. The deadline is the period itself (tick k is "
-              "integrated a period after tick k - 1), so no later deadline is honest at 10 Hz.",
+              "world (which routes too) and any other load leave; when they do not fit, the "
+              "last answers slide past the window. The deadline is the period itself (tick k "
+              "is integrated a period after tick k - 1), so no later deadline is honest at "
+              "10 Hz. summary.json `timeline.late` lists each late tick with the number of "
+              "outboxes it missed; late ticks come in runs of consecutive ticks with most of "
+              "the swarm missing (the robots as a whole short of CPU for a while), not one "
+              "robot now and then.",
+              *mod6_lines(rt),
               "- The lockstep bound above: spawn pays, on top of the logic and codecs that "
-              "simulate pays too, for the transport at both ends of every message and the "
-              "router between; 2 cores at 1.2 x simulate leave 2 / 1.2 - 1 = 0.67 simulate "
+              "simulate pays too, for the transport at both ends of every message (no router "
+              "between any more: the world is the router); 2 cores at 1.2 x simulate leave "
+              "2 / 1.2 - 1 = 0.67 simulate "
               "steps of CPU per tick for all of that, to set against the bare exchange's cost. "
               "Several robots per process would amortise it, but every robot is its own OS "
               "process with its own Zenoh session by design, so that is not built.",
