@@ -70,6 +70,20 @@ def test_spawn_n7_converges_and_equals_simulate(tmp_path: Path) -> None:
     assert not any(alive(p["pid"]) for p in procs)
 
 
+@pytest.mark.parametrize("router", ["world", "launcher"])
+def test_either_process_as_the_router_equals_simulate(tmp_path: Path, router: str) -> None:
+    """The world as the run's router (the default) or the launcher (`--bus-router
+    launcher`, one more hop): the transport changes, the lockstep run does not."""
+    rc, s = spawn(tmp_path / "d", "--n", "5", "--steps", "200", "--seed", "3",
+                  "--bus-router", router)
+    assert rc == 0, s.get("end")
+    ref = run_inprocess(spec_for(5, 200, 3), None)
+    assert max_pose_diff(s["final_poses"], ref["final_poses"]) <= 1e-9
+    m = s["messages"]
+    assert m["sent"] == m["delivered"] == 5 * 200 and m["missed"] == m["late"] == 0
+    assert all(p.get("exit_code") == 0 for p in s["processes"])
+
+
 def test_observer_sees_no_inbox_beyond_range(tmp_path: Path) -> None:
     """An observer on the bus checks every inbox against the ground truth of its tick."""
     n, steps, run = 9, 300, "obs"
