@@ -303,35 +303,31 @@ EQUAL_PRIORITY = {"BSO_ROBOT_NICE": "0", "BSO_ROBOT_SCHED": "normal"}  # agents/
 RT_EQUAL_N = 201  # also run at equal priority: what yielding to the world buys
 
 
+def rt_run(n: int, equal: bool) -> dict[str, Any]:
+    """One real-time run of n robots; `equal`: the robots at the world's priority."""
+    s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True,
+               env=EQUAL_PRIORITY if equal else None)
+    m = s["messages"]
+    split = s["cpu_split"]
+    win = split.pop("_window_s", 0.0)
+    r = {"n": n, "equal_priority": equal, "ticks": s["steps"], "late_ticks": m["late_ticks"],
+         "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
+         "startup_s": s["startup_s"], "pss_kb": s["pss_kb"], "timeline": s.get("timeline", {}),
+         "late_mod6": [sum(1 for k, _ in s.get("timeline", {}).get("late", []) if k % 6 == j)
+                       for j in range(6)],
+         "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win else {}}
+    print(f"N={n} at 10 Hz{eq(r)}: {m['late_ticks']} of {s['steps']} ticks late "
+          f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
+    return r
+
+
 def realtime(sizes: list[int]) -> list[dict[str, Any]]:
-    rows = []
-    runs = [(n, False) for n in sizes]
-    if RT_EQUAL_N in sizes:
-        runs.insert(sizes.index(RT_EQUAL_N) + 1, (RT_EQUAL_N, True))
-    for n, equal in runs:
-        s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True,
-                   env=EQUAL_PRIORITY if equal else None)
-        m = s["messages"]
-        split = s["cpu_split"]
-        win = split.pop("_window_s", 0.0)
-        rows.append({"n": n, "equal_priority": equal, "ticks": s["steps"],
-                     "late_ticks": m["late_ticks"],
-                     "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
-                     "startup_s": s["startup_s"], "pss_kb": s["pss_kb"],
-                     "timeline": s.get("timeline", {}),
-                     "late_mod6": [sum(1 for k, _ in s.get("timeline", {}).get("late", [])
-                                       if k % 6 == j) for j in range(6)],
-                     "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
-                     else {}})
-        r = rows[-1]
-        if equal:
-            print(f"N={n} at 10 Hz, robots at the world's priority: {m['late_ticks']} late",
-                  flush=True)
-            continue
-        print(f"N={n} at 10 Hz: {m['late_ticks']} of {s['steps']} ticks late "
-              f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
+    rows: list[dict[str, Any]] = []
+    for n in sizes:
+        for equal in (False, True) if n == RT_EQUAL_N else (False,):
+            rows.append(rt_run(n, equal))
         mine = [x for x in rows if not x["equal_priority"]]
-        if r["late_share"] >= 0.01 and len(mine) > 1 and mine[-2]["late_share"] >= 0.01:
+        if mine[-1]["late_share"] >= 0.01 and len(mine) > 1 and mine[-2]["late_share"] >= 0.01:
             break  # two sizes in a row missed: larger ones will too
     return rows
 
