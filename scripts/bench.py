@@ -414,11 +414,30 @@ def mod6_lines(rt: list[dict[str, Any]]) -> list[str]:
     rows = [r for r in rt if sum(r.get("late_mod6", [])) >= 12 and not r.get("equal_priority")]
     if not rows:
         return []
-    parts = [f"N = {r['n']}: {', '.join(map(str, r['late_mod6']))}" for r in rows]
+    parts = [f"N = {r['n']}: {', '.join(map(str, r['late_mod6']))}, the largest phase "
+             f"{100 * max(r['late_mod6']) / sum(r['late_mod6']):.0f} %" for r in rows]
     return ["- The tuner updates every 6 of a robot's steps (agents/tuner.py `update_every`), "
             "a CPU burst on those steps; late ticks by tick mod 6 (the table's last column; "
-            f"{'; '.join(parts)}) show whether they bunch on one phase of that cycle "
-            "(staggering the tuner would change the paper's results, so it is not done)."]
+            f"{'; '.join(parts)}; an even spread is 17 %) show whether they bunch on one "
+            "phase of that cycle (a robot counts its 6 from when it starts tracking, so the "
+            "robots' updates need not fall on the same ticks; staggering the tuner on purpose "
+            "would change the paper's results, so it is not done)."]
+
+
+def runs_line(rt: list[dict[str, Any]]) -> str:
+    """How late ticks come in this run: in runs, and with how much of the swarm missing."""
+    parts = []
+    for r in rt:
+        late = r.get("timeline", {}).get("late", [])
+        if len(late) < 12 or r.get("equal_priority"):
+            continue
+        ticks = {k for k, _ in late}
+        after = sum(1 for k in ticks if k - 1 in ticks) / len(ticks)
+        missed = statistics.median(m for _, m in late)
+        parts.append(f"N = {r['n']}: {100 * after:.0f} % of late ticks follow a late tick, "
+                     f"the median late tick missed {missed:.0f} of {r['n']} outboxes")
+    return ("; " + "; ".join(parts) + ": a late tick is not one slow robot but a share of "
+            "the swarm answering late together, short of CPU.") if parts else "."
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
@@ -475,10 +494,12 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
     lines += ["", *bound_lines(ls)]
     lines += ["", "## Real time (`--rate 10`, no recording)", "",
               f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
-              "one integrated while some live robot's outbox was missing). The row marked "
-              "'robots at the world's priority' ran with BSO_ROBOT_NICE=0 "
-              "BSO_ROBOT_SCHED=normal (agents/node.py), the others with the default (robots "
-              "nice 5 and SCHED_BATCH).", "",
+              "one integrated while some live robot's outbox was missing). Robots at the "
+              "default priority (nice 5 and SCHED_BATCH, agents/node.py); "
+              + ("the row marked 'robots at the world's priority' ran with BSO_ROBOT_NICE=0 "
+                 "BSO_ROBOT_SCHED=normal." if any(r.get("equal_priority") for r in rt) else
+                 f"the sweep also runs N = {RT_EQUAL_N} at the world's priority (BSO_ROBOT_NICE=0"
+                 " BSO_ROBOT_SCHED=normal), but this one stopped before it."), "",
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
               "| PSS per robot, mean / max (MB) | CPU % of a core: world (router), robots, "
               "launcher |",
@@ -524,7 +545,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               *hop_lines(ls),
               "- Robot processes run 5 nicer than the launcher and the world, under "
               "SCHED_BATCH (agents/node.py `lower_priority`; BSO_ROBOT_NICE=0 "
-              "BSO_ROBOT_SCHED=normal for equal priority, the marked row): the world's part of "
+              "BSO_ROBOT_SCHED=normal for equal priority): the world's part of "
               "a tick (integration, sensing, the inboxes' puts) is on every robot's critical "
               "path, and the robots woken by the first inboxes took the cores from the world "
               "while it still put the others' (measured at N = 201 on the loaded machine, "
@@ -546,9 +567,7 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "last answers slide past the window. The deadline is the period itself (tick k "
               "is integrated a period after tick k - 1), so no later deadline is honest at "
               "10 Hz. summary.json `timeline.late` lists each late tick with the number of "
-              "outboxes it missed; late ticks come in runs of consecutive ticks with most of "
-              "the swarm missing (the robots as a whole short of CPU for a while), not one "
-              "robot now and then.",
+              "outboxes it missed" + runs_line(rt),
               *mod6_lines(rt),
               "- The lockstep bound above: spawn pays, on top of the logic and codecs that "
               "simulate pays too, for the transport at both ends of every message (no router "
