@@ -62,12 +62,39 @@ def parse(argv: list[str] | None) -> NodeConfig:
                       a.restarted, a.idle_timeout, a.parent_pid)
 
 
+ROBOT_NICE = 5  # a robot runs this much nicer than its launcher (docs/performance.md)
+NICE_ENV = "BSO_ROBOT_NICE"  # benchmarks: another increment (0: the world's priority)
+SCHED_ENV = "BSO_ROBOT_SCHED"  # benchmarks: "normal" keeps SCHED_OTHER (default SCHED_BATCH)
+
+
+def lower_priority() -> None:
+    """Yield the CPU to the world: in real time the world's part of a tick (integration,
+    sensing, the inboxes' puts) is on every robot's critical path, and the robots woken by
+    the first inboxes took the cores from the world while it still put the others' (its
+    main thread waited on the run queue ~10 times as long as it ran). SCHED_BATCH: a robot
+    woken does not preempt the running world; nice ROBOT_NICE: a smaller share against it.
+    Called before Zenoh starts its threads, which inherit both (per thread on Linux).
+    Never raises a priority; changes no result (lockstep waits for every robot)."""
+    try:
+        by = max(0, int(os.environ.get(NICE_ENV, ROBOT_NICE)))
+    except ValueError:
+        by = ROBOT_NICE
+    try:
+        if by:
+            os.nice(by)
+        if os.environ.get(SCHED_ENV, "batch") == "batch" and hasattr(os, "SCHED_BATCH"):
+            os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+    except OSError:
+        pass
+
+
 def run(cfg: NodeConfig) -> int:
     import zenoh
 
     from wire.zsession import client_config, lean_runtime, open_session
 
     lean_runtime()
+    lower_priority()
     die_with_parent(cfg.parent_pid)
     stop = stop_event()
     try:  # the run's controller, imported here (a zygote's fork too: after the fork)

@@ -77,8 +77,8 @@ def descendants(root: int) -> dict[int, int]:
 
 
 def role(pid: int, launcher: int) -> str:
-    if pid == launcher:
-        return "launcher + router"
+    if pid == launcher:  # with --bus-router launcher, the router too
+        return "launcher"
     try:
         cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
         ppid = _stat(pid)
@@ -143,12 +143,13 @@ class Sampler(threading.Thread):
         return out
 
 
-def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False
-           ) -> dict[str, Any]:
+def launch(cmd: str, n: int, steps: int, extra: list[str], sample: bool = False,
+           env: dict[str, str] | None = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         p = subprocess.Popen([sys.executable, "-m", "launcher.cli", cmd, "--n", str(n),
                               "--steps", str(steps), "--out", tmp, "--quiet", "--no-record",
                               *extra], cwd=ROOT, stdout=subprocess.DEVNULL,
+                             env={**os.environ, **(env or {})},
                              stderr=subprocess.PIPE, text=True)
         sampler = Sampler(p, n if cmd == "spawn" else 0)  # simulate: one process
         if sample:
@@ -273,6 +274,7 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
     for r in range(reps):  # interleaved: one of each per round
         ceil, ceil_cpu = ceiling(ceiling_path, N_LOCKSTEP, CEILING_TICKS, size_in, size_out)
         sp = launch("spawn", N_LOCKSTEP, TICKS, [], sample=True)
+        hop = launch("spawn", N_LOCKSTEP, TICKS, ["--bus-router", "launcher"], sample=True)
         sim = launch("simulate", N_LOCKSTEP, TICKS, [], sample=True)
         tps, stps = sp["timing"]["steps_per_s"], sim["timing"]["steps_per_s"]
         sim_split = sim["cpu_split"]
@@ -280,35 +282,52 @@ def lockstep(ceiling_path: Path, reps: int) -> dict[str, Any]:
         sim_cpu = 1e3 * sum(sim_split.values()) / sim_win / stps if sim_win else float("nan")
         split = sp["cpu_split"]
         win = split.pop("_window_s", 0.0)
+        htps = hop["timing"]["steps_per_s"]
+        hsplit = hop["cpu_split"]
+        hwin = hsplit.pop("_window_s", 0.0)
         runs.append({"ceiling": ceil, "ceiling_cpu_ms": ceil_cpu, "spawn": tps,
                      "simulate": stps, "simulate_cpu_ms": sim_cpu, "ratio": tps / stps,
                      "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
                      else {}, "cpu_ms_per_tick": {k: 1e3 * v / win / tps
-                                                  for k, v in split.items()} if win else {}})
-        print(f"round {r + 1}: ceiling {ceil:.0f}, spawn {tps:.0f}, simulate {stps:.0f} "
-              f"ticks/s, ratio {tps / stps:.2f}, CPU % of a core "
-              f"{ {k: round(v) for k, v in runs[-1]['cpu_core_pct'].items()} }", flush=True)
+                                                  for k, v in split.items()} if win else {},
+                     "launcher_router": htps, "launcher_router_cpu_ms_per_tick": {
+                         k: 1e3 * v / hwin / htps for k, v in hsplit.items()} if hwin else {}})
+        print(f"round {r + 1}: ceiling {ceil:.0f}, spawn {tps:.0f} (launcher as router "
+              f"{htps:.0f}), simulate {stps:.0f} ticks/s, ratio {tps / stps:.2f}, CPU % of a "
+              f"core { {k: round(v) for k, v in runs[-1]['cpu_core_pct'].items()} }", flush=True)
     return {"n": N_LOCKSTEP, "ticks": TICKS, "inbox_bytes": size_in,
             "outbox_bytes": size_out, "runs": runs}
 
 
+EQUAL_PRIORITY = {"BSO_ROBOT_NICE": "0", "BSO_ROBOT_SCHED": "normal"}  # agents/node.py
+RT_EQUAL_N = 201  # also run at equal priority: what yielding to the world buys
+
+
+def rt_run(n: int, equal: bool) -> dict[str, Any]:
+    """One real-time run of n robots; `equal`: the robots at the world's priority."""
+    s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True,
+               env=EQUAL_PRIORITY if equal else None)
+    m = s["messages"]
+    split = s["cpu_split"]
+    win = split.pop("_window_s", 0.0)
+    r = {"n": n, "equal_priority": equal, "ticks": s["steps"], "late_ticks": m["late_ticks"],
+         "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
+         "startup_s": s["startup_s"], "pss_kb": s["pss_kb"], "timeline": s.get("timeline", {}),
+         "late_mod6": [sum(1 for k, _ in s.get("timeline", {}).get("late", []) if k % 6 == j)
+                       for j in range(6)],
+         "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win else {}}
+    print(f"N={n} at 10 Hz{eq(r)}: {m['late_ticks']} of {s['steps']} ticks late "
+          f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
+    return r
+
+
 def realtime(sizes: list[int]) -> list[dict[str, Any]]:
-    rows = []
+    rows: list[dict[str, Any]] = []
     for n in sizes:
-        s = launch("spawn", n, RT_TICKS, ["--rate", "10"], sample=True)
-        m = s["messages"]
-        split = s["cpu_split"]
-        win = split.pop("_window_s", 0.0)
-        rows.append({"n": n, "ticks": s["steps"], "late_ticks": m["late_ticks"],
-                     "late_share": m["late_ticks"] / max(s["steps"], 1), "late_msgs": m["late"],
-                     "startup_s": s["startup_s"], "pss_kb": s["pss_kb"],
-                     "timeline": s.get("timeline", {}),
-                     "cpu_core_pct": {k: 100 * v / win for k, v in split.items()} if win
-                     else {}})
-        r = rows[-1]
-        print(f"N={n} at 10 Hz: {m['late_ticks']} of {s['steps']} ticks late "
-              f"({100 * r['late_share']:.1f} %), ready {r['startup_s']:.2f} s", flush=True)
-        if r["late_share"] >= 0.01 and len(rows) > 1 and rows[-2]["late_share"] >= 0.01:
+        for equal in (False, True) if n == RT_EQUAL_N else (False,):
+            rows.append(rt_run(n, equal))
+        mine = [x for x in rows if not x["equal_priority"]]
+        if mine[-1]["late_share"] >= 0.01 and len(mine) > 1 and mine[-2]["late_share"] >= 0.01:
             break  # two sizes in a row missed: larger ones will too
     return rows
 
@@ -340,40 +359,99 @@ def bound_lines(ls: dict[str, Any]) -> list[str]:
     runs, cores = ls["runs"], os.cpu_count() or 1
     sim_ms = statistics.median(r["simulate_cpu_ms"] for r in runs)
     ceil_ms = statistics.median(r["ceiling_cpu_ms"] for r in runs)
-    router_ms = statistics.median(r["cpu_ms_per_tick"].get("launcher + router", 0.0)
-                                  for r in runs if r["cpu_ms_per_tick"])
     spawn_ms = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs
                                  if r["cpu_ms_per_tick"])
+    hop_ms = statistics.median(sum(r["launcher_router_cpu_ms_per_tick"].values()) for r in runs
+                               if r.get("launcher_router_cpu_ms_per_tick"))
     budget = cores * sim_ms / 1.2  # CPU per tick at 1.2 x simulate, every core busy
-    floor = sim_ms + ceil_ms + router_ms
+    floor = sim_ms + ceil_ms
     return [
         f"Can lockstep reach 1.2 x simulate with one process per robot on {cores} cores? "
         f"A `simulate` step costs {sim_ms:.2f} ms of CPU (world and robot logic and the "
         f"codecs: its process's CPU over its steady state). At 1.2 x simulate, with all "
         f"{cores} cores busy all the time, a spawn tick may cost {cores} x {sim_ms:.2f} / "
-        f"1.2 = {budget:.2f} ms of CPU in all. It costs at least the same logic and codecs, "
+        f"1.2 = {budget:.2f} ms of CPU in all. It costs at least the same logic and codecs "
         f"plus the bare exchange of the same messages ({ceil_ms:.2f} ms of CPU per tick in "
         "the ceiling, whose robots neither decode nor compute and whose world is the "
-        f"router), plus spawn's separate router hop ({router_ms:.2f} ms, launcher + router "
-        f"above): {floor:.2f} ms, "
+        f"router, as spawn's now is): {floor:.2f} ms, "
         + (f"over the budget: 1.2 x is out of reach with one process and one Zenoh session "
            f"per robot on {cores} cores, whatever the robot code does"
-           if floor > budget else "under the budget, so 1.2 x is possible in principle")
-        + f". spawn itself measured {spawn_ms:.2f} ms of CPU per tick (the table above): "
-        f"packed perfectly onto the cores that is at most {cores * 1e3 / spawn_ms:.0f} "
-        f"ticks/s, {cores * sim_ms / spawn_ms:.2f} x simulate. On a loaded machine the "
-        "measured ratio flatters spawn: its ~25 processes get a larger share of the "
-        "contended cores than simulate's one."]
+           if floor > budget else "under the budget by "
+           f"{budget - floor:.2f} ms, so 1.2 x is not ruled out by this floor: what stands "
+           "in the way is what spawn spends above it")
+        + f". spawn itself measured {spawn_ms:.2f} ms of CPU per tick (the table above; "
+        f"{hop_ms:.2f} ms with the launcher as the router, `--bus-router launcher`, the "
+        "layout before): packed perfectly onto the cores that is at most "
+        f"{cores * 1e3 / spawn_ms:.0f} ticks/s, {cores * sim_ms / spawn_ms:.2f} x simulate, "
+        f"and {spawn_ms - floor:.2f} ms per tick above the floor, "
+        f"{(spawn_ms - floor) / ls['n']:.2f} ms per robot process (a process woken per "
+        "message, with cold caches, against one process stepping all robots hot in "
+        "simulate). On a loaded machine the measured ratio flatters spawn: its ~25 "
+        "processes get a larger share of the contended cores than simulate's one."]
+
+
+def hop_lines(ls: dict[str, Any]) -> list[str]:
+    """What the router hop cost, from this run's rounds (medians)."""
+    runs = [r for r in ls["runs"] if r["cpu_ms_per_tick"]
+            and r.get("launcher_router_cpu_ms_per_tick")]
+    if not runs:
+        return []
+    world = statistics.median(sum(r["cpu_ms_per_tick"].values()) for r in runs)
+    hop = statistics.median(sum(r["launcher_router_cpu_ms_per_tick"].values()) for r in runs)
+    la = statistics.median(r["launcher_router_cpu_ms_per_tick"].get("launcher", 0.0)
+                           for r in runs)
+    return [
+        "- The world process is the run's Zenoh router (launcher/spawn.py): every message "
+        "goes straight between a robot and the world. With the launcher as the router "
+        f"(`--bus-router launcher`, the layout before) a tick cost {hop:.2f} ms of CPU in "
+        f"all (the launcher and its router {la:.2f} ms) against {world:.2f} ms, and "
+        f"{statistics.median(r['launcher_router'] for r in runs):.0f} against "
+        f"{statistics.median(r['spawn'] for r in runs):.0f} ticks/s (medians of the rounds)."]
+
+
+def mod6_lines(rt: list[dict[str, Any]]) -> list[str]:
+    """Do late ticks bunch on a phase of the tuner's 6-step cycle? (this run's counts)"""
+    rows = [r for r in rt if sum(r.get("late_mod6", [])) >= 12 and not r.get("equal_priority")]
+    if not rows:
+        return []
+    parts = [f"N = {r['n']}: {', '.join(map(str, r['late_mod6']))}, the largest phase "
+             f"{100 * max(r['late_mod6']) / sum(r['late_mod6']):.0f} %" for r in rows]
+    return ["- The tuner updates every 6 of a robot's steps (agents/tuner.py `update_every`), "
+            "a CPU burst on those steps; late ticks by tick mod 6 (the table's last column; "
+            f"{'; '.join(parts)}; an even spread is 17 %) show whether they bunch on one "
+            "phase of that cycle (a robot counts its 6 from when it starts tracking, so the "
+            "robots' updates need not fall on the same ticks; staggering the tuner on purpose "
+            "would change the paper's results, so it is not done)."]
+
+
+def runs_line(rt: list[dict[str, Any]]) -> str:
+    """How late ticks come in this run: in runs, and with how much of the swarm missing."""
+    parts = []
+    for r in rt:
+        late = r.get("timeline", {}).get("late", [])
+        if len(late) < 12 or r.get("equal_priority"):
+            continue
+        ticks = {k for k, _ in late}
+        after = sum(1 for k in ticks if k - 1 in ticks) / len(ticks)
+        missed = statistics.median(m for _, m in late)
+        parts.append(f"N = {r['n']}: {100 * after:.0f} % of late ticks follow a late tick, "
+                     f"the median late tick missed {missed:.0f} of {r['n']} outboxes")
+    return ("; " + "; ".join(parts) + ": a late tick is not one slow robot but a share of "
+            "the swarm answering late together, short of CPU.") if parts else "."
 
 
 def _span(xs: list[float], fmt: str = "{:.0f}") -> str:
     return f"{fmt.format(statistics.median(xs))} ({fmt.format(min(xs))}-{fmt.format(max(xs))})"
 
 
+def eq(r: dict[str, Any]) -> str:
+    return " (robots at the world's priority)" if r.get("equal_priority") else ""
+
+
 def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float) -> None:
     runs = ls["runs"]
-    held = [r["n"] for r in rt if r["late_share"] < 0.01]
-    roles = ["world", "robots", "launcher + router", "zygote"]
+    held = [r["n"] for r in rt if r["late_share"] < 0.01 and not r.get("equal_priority")]
+    roles = ["world", "robots", "launcher", "zygote"]
     lines = [
         "# Performance of the distributed emulator", "",
         f"Machine: {machine()}.",
@@ -387,22 +465,27 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
                                      > (os.cpu_count() or 1) else "."), "",
         f"## Lockstep at N = {ls['n']} ({ls['ticks']} ticks, no recording)", "",
         f"{len(runs)} rounds, interleaved; each round runs the bare ceiling, `launcher spawn` "
-        "and `launcher simulate` once. The bare ceiling is a world (router) and N client "
+        "(the world is the router), the same with `--bus-router launcher` (the launcher is "
+        "the router: one more hop per message, the layout before) and `launcher simulate` "
+        "once. The bare ceiling is a world (router) and N client "
         "processes exchanging one message each way per tick with no work "
         f"(/work/shared/tools/zenoh_ceiling.py), at this run's mean sizes: inbox "
         f"{ls['inbox_bytes']} B, outbox {ls['outbox_bytes']} B.", "",
         "| round | bare ceiling ticks/s | its CPU ms per tick | spawn lockstep ticks/s | "
-        "simulate steps/s | spawn / simulate |",
-        "|---|---|---|---|---|---|",
+        "same, launcher as router | simulate steps/s | spawn / simulate |",
+        "|---|---|---|---|---|---|---|",
     ]
     for i, r in enumerate(runs, 1):
         lines.append(f"| {i} | {r['ceiling']:.0f} | {r['ceiling_cpu_ms']:.2f} | "
-                     f"{r['spawn']:.0f} | {r['simulate']:.0f} | {r['ratio']:.2f} |")
+                     f"{r['spawn']:.0f} | {r.get('launcher_router', 0):.0f} | "
+                     f"{r['simulate']:.0f} | {r['ratio']:.2f} |")
     lines += ["", f"Median (range): spawn / simulate {_span([r['ratio'] for r in runs], '{:.2f}')}"
               f"; spawn / bare ceiling "
               f"{_span([r['spawn'] / r['ceiling'] for r in runs], '{:.2f}')}.", "",
               "CPU of `launcher spawn` by process, over the steady state (utime + stime "
-              "deltas from /proc/PID/stat), per round: % of one core, and ms per tick.", "",
+              "deltas from /proc/PID/stat), per round: % of one core, and ms per tick. The "
+              "world process is the run's Zenoh router (its CPU includes the routing); the "
+              "launcher is one more client, following the world's status.", "",
               "| round | " + " | ".join(roles) + " |", "|---|" + "---|" * len(roles)]
     for i, r in enumerate(runs, 1):
         cells = [f"{r['cpu_core_pct'].get(k, 0):.0f} % / {r['cpu_ms_per_tick'].get(k, 0):.2f}"
@@ -411,29 +494,37 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
     lines += ["", *bound_lines(ls)]
     lines += ["", "## Real time (`--rate 10`, no recording)", "",
               f"{RT_TICKS} ticks each, N growing until two runs in a row miss 1 % (a late tick: "
-              "one integrated while some live robot's outbox was missing).", "",
+              "one integrated while some live robot's outbox was missing). Robots at the "
+              "default priority (nice 5 and SCHED_BATCH, agents/node.py); "
+              + ("the row marked 'robots at the world's priority' ran with BSO_ROBOT_NICE=0 "
+                 "BSO_ROBOT_SCHED=normal." if any(r.get("equal_priority") for r in rt) else
+                 f"the sweep also runs N = {RT_EQUAL_N} at the world's priority (BSO_ROBOT_NICE=0"
+                 " BSO_ROBOT_SCHED=normal), but this one stopped before it."), "",
               "| N | ticks | late ticks | share | late outboxes | launch to all robots up (s) "
-              "| PSS per robot, mean / max (MB) | CPU % of a core: world, robots, launcher |",
+              "| PSS per robot, mean / max (MB) | CPU % of a core: world (router), robots, "
+              "launcher |",
               "|---|---|---|---|---|---|---|---|"]
     tl_rows = ["", "Where a tick's time went (summary.json `timeline`, the world's clock, ms, "
                "p50 / p90): the gap from the previous integration to the first inbox, the "
                "inboxes' puts, the last outbox in time after the first inbox, and the robots' "
                "window (first inbox to integration).", "",
-               "| N | gap | puts | last answer | window |", "|---|---|---|---|---|"]
+               "| N | gap | puts | last answer | window | late ticks by tick mod 6 |",
+               "|---|---|---|---|---|---|"]
     for r in rt:
         p, c = r["pss_kb"], r["cpu_core_pct"]
         pss = f"{statistics.mean(p) / 1024:.1f} / {max(p) / 1024:.1f}" if p else "-"
-        lines.append(f"| {r['n']} | {r['ticks']} | {r['late_ticks']} | "
+        lines.append(f"| {r['n']}{eq(r)} | {r['ticks']} | {r['late_ticks']} | "
                      f"{100 * r['late_share']:.1f} % | {r['late_msgs']} | {r['startup_s']:.2f} | "
                      f"{pss} | {c.get('world', 0):.0f}, {c.get('robots', 0):.0f}, "
-                     f"{c.get('launcher + router', 0):.0f} |")
+                     f"{c.get('launcher', 0):.0f} |")
         tl = r.get("timeline", {})
 
         def pq(name: str, tl: dict[str, Any] = tl) -> str:
             d = tl.get(name) or {}
             return " / ".join("-" if d.get(q) is None else f"{d[q]:.1f}" for q in ("p50", "p90"))
-        tl_rows.append(f"| {r['n']} | {pq('gap_ms')} | {pq('publish_ms')} | "
-                       f"{pq('last_answer_ms')} | {pq('window_ms')} |")
+        mod6 = ", ".join(map(str, r.get("late_mod6", [])))
+        tl_rows.append(f"| {r['n']}{eq(r)} | {pq('gap_ms')} | {pq('publish_ms')} | "
+                       f"{pq('last_answer_ms')} | {pq('window_ms')} | {mod6} |")
     lines += tl_rows
     lines += ["", f"Largest N measured that holds 10 Hz with under 1 % late ticks: "
               f"{max(held) if held else 'none'}.", "",
@@ -451,6 +542,17 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "context switches fell by 40 %). The world keeps Zenoh's default runtime and "
               "its outbox callback on a Python thread: filed on the receive thread, the "
               "world's CPU per tick rose (GIL waits).",
+              *hop_lines(ls),
+              "- Robot processes run 5 nicer than the launcher and the world, under "
+              "SCHED_BATCH (agents/node.py `lower_priority`; BSO_ROBOT_NICE=0 "
+              "BSO_ROBOT_SCHED=normal for equal priority): the world's part of "
+              "a tick (integration, sensing, the inboxes' puts) is on every robot's critical "
+              "path, and the robots woken by the first inboxes took the cores from the world "
+              "while it still put the others' (measured at N = 201 on the loaded machine, "
+              "/proc/thread-self/schedstat around the put loop: ~10 us of CPU per put against "
+              "~90-140 us waiting on the run queue). A SCHED_BATCH thread woken does not "
+              "preempt the running one. Lockstep results are the same (it waits for every "
+              "robot); under `nice -n 19` (tests) all run at 19 and only SCHED_BATCH is left.",
               "- The world scores tick k (RunLog, leader trace, the truth message) after it "
               "published tick k + 1's inboxes (TickLoop.step_deferred): the robots' window in "
               "real time is the period less the integration and the next inboxes only.",
@@ -461,12 +563,16 @@ def write(out: Path, ls: dict[str, Any], rt: list[dict[str, Any]], wall_s: float
               "in its main thread ~0.17 ms robot logic, ~0.1 ms decoding and checking the "
               "inbox, ~0.04 ms the put, ~0.01 ms encoding (thread CPU time per step, N = 51); "
               "Zenoh's thread ~0.18 ms. N robots need N x that per period on the cores the "
-              "world, the router and any other load leave; when they do not fit, the last "
-              "answers slide past the window. The deadline is the period itself (tick k is "
-              "integrated a period after tick k - 1), so no later deadline is honest at 10 Hz.",
+              "world (which routes too) and any other load leave; when they do not fit, the "
+              "last answers slide past the window. The deadline is the period itself (tick k "
+              "is integrated a period after tick k - 1), so no later deadline is honest at "
+              "10 Hz. summary.json `timeline.late` lists each late tick with the number of "
+              "outboxes it missed" + runs_line(rt),
+              *mod6_lines(rt),
               "- The lockstep bound above: spawn pays, on top of the logic and codecs that "
-              "simulate pays too, for the transport at both ends of every message and the "
-              "router between; 2 cores at 1.2 x simulate leave 2 / 1.2 - 1 = 0.67 simulate "
+              "simulate pays too, for the transport at both ends of every message (no router "
+              "between any more: the world is the router); 2 cores at 1.2 x simulate leave "
+              "2 / 1.2 - 1 = 0.67 simulate "
               "steps of CPU per tick for all of that, to set against the bare exchange's cost. "
               "Several robots per process would amortise it, but every robot is its own OS "
               "process with its own Zenoh session by design, so that is not built.",
