@@ -659,7 +659,8 @@ def _add_bus_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    """Open a run's recording in the Rerun viewer, or print the command without a display."""
+    """Open a run's recording in the Rerun viewer, or print the command without a display;
+    `--web`: serve it to the web viewer (launcher/webview.py) until Ctrl-C."""
     import os
     import shutil
     import subprocess
@@ -669,15 +670,46 @@ def cmd_view(args: argparse.Namespace) -> int:
         sys.stderr.write(f"launcher: error: no recording at {path}\n")
         return 2
     rerun = shutil.which("rerun")
+    if args.web:
+        return _view_web(path, args.web_port)
     cmd = [rerun or "rerun", str(path)]
     if rerun is None or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         why = "rerun is not on PATH" if rerun is None else "no display ($DISPLAY)"
         print(f"{why}; open it with:\n  rerun {path}\nor in a browser (web viewer):\n"
-              f"  rerun --web-viewer {path}")
+              f"  launcher view --web {path}")
         return 0
     subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=True)
     print(f"launcher: opened {path} in the Rerun viewer")
     return 0
+
+
+def _view_web(path: Path, port: int) -> int:
+    """The web viewer on `port`, fetching the file itself over HTTP from a server here (not
+    through `rerun --web-viewer FILE`'s gRPC server: docs/recording.md, load time)."""
+    import os
+    import signal
+    import subprocess
+
+    from launcher.webview import serve_files
+    from world.recording import rerun_binary
+
+    files = serve_files([path])
+    viewer = subprocess.Popen([rerun_binary(), "--web-viewer", "--web-viewer-port", str(port),
+                               files.urls[0]], stdin=subprocess.DEVNULL,
+                              start_new_session=True)  # Ctrl-C is ours to pass on
+    from urllib.parse import quote
+
+    print(f"launcher: the web viewer: http://127.0.0.1:{port}/?url={quote(files.urls[0], '')} "
+          f"(the file at {files.urls[0]}; Ctrl-C ends it)", flush=True)
+    try:
+        return viewer.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if viewer.poll() is None:
+            os.killpg(viewer.pid, signal.SIGTERM)
+            viewer.wait()
+        files.close()
 
 # -- launcher experiment (launcher/experiments.py) -------------------------------------------
 def _sizes(text: str) -> tuple[int, ...]:
@@ -900,6 +932,10 @@ def build_parser() -> argparse.ArgumentParser:
     rt.set_defaults(func=cmd_router)
     vw = sub.add_parser("view", help="open a run's recording (DIR/run.rrd) in the Rerun viewer")
     vw.add_argument("dir", type=Path, help="a run's output folder, or an .rrd file")
+    vw.add_argument("--web", action="store_true", help="serve it to the web viewer (a "
+                    "browser) instead, the file fetched by the viewer itself over HTTP")
+    vw.add_argument("--web-port", type=_positive_int("--web-port", 1, 65535), default=9090,
+                    help="the web viewer's port (default 9090)")
     vw.set_defaults(func=cmd_view)
     _add_experiment(sub)
     return parser

@@ -379,3 +379,69 @@ def test_robots_and_world_never_import_rerun() -> None:
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'rerun'))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert p.stdout.strip() == "[]"
+
+
+def test_file_server_serves_the_files_named_with_cors(tmp_path: Path) -> None:
+    import urllib.error
+    import urllib.request
+
+    from launcher.webview import serve_files
+
+    (tmp_path / "run.rrd").write_bytes(b"RRF2 data")
+    (tmp_path / "secret.txt").write_text("not served")
+    srv = serve_files([tmp_path / "run.rrd"])
+    try:
+        with urllib.request.urlopen(srv.urls[0], timeout=10) as r:
+            assert r.read() == b"RRF2 data"
+            assert r.headers["Access-Control-Allow-Origin"] == "*"
+        base = srv.urls[0].rsplit("/", 1)[0]
+        for name in ("secret.txt", "../run.rrd", ""):
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(f"{base}/{name}", timeout=10)
+            assert e.value.code == 404
+    finally:
+        srv.close()
+
+
+def test_view_web_serves_the_viewer_and_the_file(tmp_path: Path) -> None:
+    """`launcher view --web`: the web viewer page on its port, the file over HTTP from the
+    launcher; Ctrl-C ends both."""
+    import re
+    import socket
+    import urllib.request
+
+    from world.recording import Recorder
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rec = Recorder(tmp_path / "run.rrd", "t", {"seed": 1}, 3, 0.1, [(0.0, 0.0)], 10.0)
+    rec.close("end: test")
+    env = {**os.environ, "BROWSER": "true"}  # no browser opened
+    p = subprocess.Popen([sys.executable, "-m", "launcher.cli", "view", "--web", "--web-port",
+                          str(port), str(tmp_path)], stdout=subprocess.PIPE, text=True, env=env,
+                         start_new_session=True,  # SIGINT at its default (a background
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    # shell starts children with it ignored)
+    try:
+        assert p.stdout is not None
+        line = p.stdout.readline()
+        m = re.search(r"the file at (http://\S+);", line)
+        assert m is not None, line
+        with urllib.request.urlopen(m.group(1), timeout=10) as r:
+            assert r.read() == (tmp_path / "run.rrd").read_bytes()
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as r:
+                    assert b"re_viewer" in r.read()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the web viewer did not come up"
+                time.sleep(0.5)
+        p.send_signal(signal.SIGINT)
+        assert p.wait(timeout=30) == 0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()

@@ -165,7 +165,10 @@ def blueprint(inboxes: list[int], focus: int) -> Any:
     return rrb.Blueprint(rrb.Horizontal(world, right, column_shares=[11, 9]),
                          rrb.BlueprintPanel(state="collapsed"),
                          rrb.SelectionPanel(state="collapsed"),
-                         rrb.TimePanel(state="collapsed", timeline="step"))
+                         rrb.TimePanel(state="collapsed", timeline="step",
+                                       play_state="following"))  # the time cursor at the
+    # newest data, the last step once loaded, also when the viewer fetches the file itself
+    # (launcher view --web), where it would otherwise start playing from step 0
 
 
 class Recorder:
