@@ -363,7 +363,8 @@ def main(argv: list[str] | None = None) -> int:
     loads: list[dict[str, Any]] = []
     out: dict[str, Any] = {"png": str(a.png), "probe": a.probe, "poll_s": a.poll,
                            "via": a.via}
-    with tempfile.TemporaryDirectory() as profile:
+    with tempfile.TemporaryDirectory(ignore_cleanup_errors=True) as profile:  # chromium
+        # may still write its profile as it ends
         browser = subprocess.Popen([chrome, *CHROME_FLAGS, f"--user-data-dir={profile}",
                                     f"--window-size={a.size}",
                                     f"--remote-debugging-port={cdp}", "about:blank"],

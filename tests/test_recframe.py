@@ -15,6 +15,7 @@ from world.recframe import (
     STRAY,
     MessageLog,
     changes,
+    gaps,
     end_level,
     end_lines,
     tick_frame,
@@ -52,6 +53,37 @@ def test_changes_hold_forward_to_every_row(values: list[float], cuts: list[int])
     held = np.array(kept_v)[np.searchsorted(t, np.arange(len(v)), side="right") - 1]
     assert np.array_equal(held, v, equal_nan=True)
     assert t[0] == 0 and t[-1] == len(v) - 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([1.0, 2.5, -3.0, math.nan]), min_size=1, max_size=60),
+       st.lists(st.integers(1, 20), max_size=8))
+def test_gaps_hold_forward_to_every_row(values: list[float], cuts: list[int]) -> None:
+    """A series with NaN gaps logged in batches of any size: every number is kept, a gap by
+    its first row only, and held forward the rows kept are every row."""
+    v = np.array(values)[:, None] * np.array([[1.0, -1.0]])
+    kept_t, kept_v, gap, start = [], [], False, 0
+    for size in [*cuts, len(v)]:
+        batch = v[start:start + size]
+        if len(batch) == 0:
+            break
+        keep = gaps(batch, gap)
+        kept_t += (start + np.flatnonzero(keep)).tolist()
+        kept_v += batch[keep].tolist()
+        gap, start = bool(np.isnan(batch[-1]).all()), start + len(batch)
+    t = np.array(kept_t)
+    held = np.array(kept_v)[np.searchsorted(t, np.arange(len(v)), side="right") - 1]
+    assert np.array_equal(held, v, equal_nan=True)
+    assert t[0] == 0 and len(t) == len(v) - sum(
+        1 for k in range(1, len(v)) if math.isnan(values[k]) and math.isnan(values[k - 1]))
+
+
+def test_gaps_keep_numbers_and_the_first_row_of_each_gap() -> None:
+    nan = math.nan
+    v = np.array([[1.0], [nan], [nan], [nan], [2.0], [nan]])
+    assert np.flatnonzero(gaps(v)).tolist() == [0, 1, 4, 5]
+    assert np.flatnonzero(gaps(v[1:], prev_gap=False)).tolist() == [0, 3, 4]
+    assert np.flatnonzero(gaps(v[2:], prev_gap=True)).tolist() == [2, 3]
 
 
 def test_changes_keep_the_ends_of_each_run() -> None:

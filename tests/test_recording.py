@@ -107,9 +107,15 @@ def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ig
     for i in range(n):
         t, v = scalars(rrd, f"/robots/{i}/cmd")
         assert t.tolist() == list(range(steps)) and v.shape == (steps, 2)
-    for i in range(1, n):  # followers: error every step; gains and fitness where they change
+    errors = []  # followers: error every step it tracks someone, a gap by its first row
+    for i in range(1, n):  # (NaN); gains and fitness where they change
         t, v = scalars(rrd, f"/robots/{i}/error")
-        assert t.tolist() == list(range(steps)) and v.shape == (steps, 4), i
+        assert v.shape[1] == 4 and len(t) <= steps, i
+        errors.append(full := held(t, v, steps))
+        tracking = np.flatnonzero(~np.isnan(full).all(axis=1))
+        assert set(tracking.tolist()) <= set(t.tolist()), i  # every number logged
+        assert np.allclose(full[:, :3], csv_series(rrd.parent, i, ["ex", "ey", "eth"]),
+                           equal_nan=True, atol=1e-9), i
         for name, cols in (("gains", [f"g{k}" for k in range(9)]), ("fitness",
                                                                     ["fbest", "fmean"])):
             t, v = scalars(rrd, f"/robots/{i}/{name}")
@@ -119,7 +125,7 @@ def check_recording(rrd: Path, s: dict, n: int, steps: int) -> None:  # type: ig
     t, err = scalars(rrd, "/swarm/mean_error_m")
     tail = err[t >= steps - 100, 0]
     assert math.isclose(float(np.nanmean(tail)), s["mean_error_m"], rel_tol=1e-9)
-    per_robot = np.stack([scalars(rrd, f"/robots/{i}/error")[1][:, 3] for i in range(1, n)])
+    per_robot = np.stack([e[:, 3] for e in errors])
     with warnings.catch_warnings():  # steps where nobody tracks: NaN in both
         warnings.simplefilter("ignore", RuntimeWarning)
         assert np.allclose(np.nanmean(per_robot, axis=0), err[:, 0], equal_nan=True)
@@ -227,7 +233,7 @@ def test_sigkill_of_the_launcher_keeps_what_was_flushed(tmp_path: Path) -> None:
     rrd = tmp_path / "run.rrd"
     try:
         # robot series are the last entities of a flush: the map alone may be on disk first
-        wait_for_flushed_steps(rrd, 20, 60, "/robots/1/error", "Scalars:scalars")
+        wait_for_flushed_steps(rrd, 20, 60, "/robots/1/cmd", "Scalars:scalars")
         kids = descendants(p.pid)
         p.kill()
         p.wait()
@@ -239,8 +245,10 @@ def test_sigkill_of_the_launcher_keeps_what_was_flushed(tmp_path: Path) -> None:
         RrdReader(str(rrd)).stream().collect()  # reads without error
     t, _ = column(rrd, "/world/robots", "Points2D:positions")
     assert len(t) >= 20 and t.tolist() == list(range(len(t)))  # a whole prefix of the run
-    _, err = scalars(rrd, "/robots/1/error")
-    assert len(err) >= 20
+    _, cmd = scalars(rrd, "/robots/1/cmd")
+    assert len(cmd) >= 20
+    t, _ = scalars(rrd, "/robots/1/error")  # a gap (tracking nobody) logged by its first row
+    assert len(t) >= 1 and (np.diff(t) > 0).all()
 
 
 def test_ctrl_c_of_simulate_closes_the_recording(tmp_path: Path) -> None:

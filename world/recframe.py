@@ -117,6 +117,17 @@ def changes(values: np.ndarray, prev: np.ndarray | None) -> np.ndarray:
     return keep
 
 
+def gaps(values: np.ndarray, prev_gap: bool = False) -> np.ndarray:
+    """Which rows of a series with gaps (rows all NaN: a robot tracking nobody) to log:
+    every row with a number, and the first row of each gap (`prev_gap`: the row logged
+    last before this batch was a gap). A line plot breaks at a NaN, so it draws the same;
+    held forward, the rows kept give every row back."""
+    t = len(values)
+    gap = np.isnan(values.reshape(t, -1)).all(axis=1)
+    before = np.concatenate([[prev_gap], gap[:-1]]) if t else gap
+    return ~gap | ~before
+
+
 LEADER_SILENT_TICKS = 5  # a leader missing from this many ticks' outboxes no longer leads
 # (one late outbox in spawn must not log a change of leader)
 

@@ -47,6 +47,7 @@ from world.recframe import (  # noqa: F401 - re-exported: the engines import the
     end_line,
     end_lines,
     fault_line,
+    gaps,
     tick_frame,
 )
 
@@ -76,6 +77,7 @@ GAIN_NAMES = ["kxp", "kxi", "kxd", "kyp", "kyi", "kyd", "ktp", "kti", "ktd"]
 FITNESS_NAMES = ["BSO best", "BSO mean"]
 MESSAGE_NAMES = ["delivered", "late", "invalid"]
 STEPWISE = ("gains", "fitness")  # per-robot series logged only where they change
+GAPPED = ("error",)  # per-robot series whose NaN runs are logged by their first row only
 
 
 def package_versions() -> dict[str, str]:
@@ -203,6 +205,7 @@ class Recorder:
         self.faults_logged: set[tuple[Any, ...]] = set()  # each fault event is logged once
         self.inbox_drawn = np.zeros(n, dtype=bool)  # the last row sent has lines
         self.last_row: dict[str, np.ndarray] = {}  # stepwise series: the row logged last
+        self.gap: dict[str, bool] = {}  # gapped series: the row logged last was a gap
         self.last_step = 0
         self.frames = 0
         self.last_flush = time.monotonic()
@@ -450,6 +453,10 @@ class Recorder:
                 entity = f"robots/{i}/{name}"
                 if name in STEPWISE:
                     self._stepwise(entity, steps[rows], v)
+                elif name in GAPPED:
+                    keep = gaps(v, bool(self.gap.get(entity, False)))
+                    self.gap[entity] = bool(np.isnan(v[-1]).all())
+                    self._cols(entity, steps[rows][keep], S(scalars=v[keep]))
                 else:
                     self._cols(entity, steps[rows], S(scalars=v))
 
