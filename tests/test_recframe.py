@@ -15,9 +15,9 @@ from world.recframe import (
     STRAY,
     MessageLog,
     changes,
-    gaps,
     end_level,
     end_lines,
+    gaps,
     tick_frame,
 )
 
