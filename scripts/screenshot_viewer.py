@@ -200,11 +200,15 @@ def wait_loaded(ws: WebSocket, t0: float, timeout_s: float, probe: str = "png",
     `sample()` (CPU seconds) taken at the first capture of the still run)."""
     last, since, shown, n, spent, done = b"", None, None, 0, 0.0, False
     at_since, prev_t, before = None, None, None  # before: the capture preceding `since`
+    trace: list[str] = []  # per capture: seconds since navigation and what it showed
     while not done and time.monotonic() - t0 < timeout_s:
         t = time.monotonic()
         im = capture(ws, probe, size)
         key, on = still(im), recording_shown(im)
         n, spent = n + 1, spent + time.monotonic() - t
+        trace.append(f"{t - t0:.1f}" + ("" if on else " welcome") +
+                     (" latency" if on and streaming(im) else "") +
+                     (" changed" if key != last else ""))
         if on and shown is None:
             shown = t - t0
         if not on or streaming(im):
@@ -224,7 +228,8 @@ def wait_loaded(ws: WebSocket, t0: float, timeout_s: float, probe: str = "png",
         # the picture became final after the capture before the still run began: the load
         # ended between these two (the probe's resolution)
         "load_after_s": None if not done or before is None else round(before - t0, 1),
-        "capture_mean_s": round(spent / n, 2) if n else None, "sample": at_since}
+        "capture_mean_s": round(spent / n, 2) if n else None, "sample": at_since,
+        "trace": trace}
 
 
 # Timestamps from the page itself (performance.now(), ms since navigation): the wasm
