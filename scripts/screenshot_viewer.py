@@ -209,7 +209,9 @@ def wait_loaded(ws: WebSocket, t0: float, timeout_s: float, probe: str = "png",
         trace.append(f"{t - t0:.1f}" + ("" if on else " welcome") +
                      (" latency" if on and streaming(im) else "") +
                      (" changed" if key != last else ""))
-        if on and shown is None:
+        if not on:  # the loading page (dark, before the viewer's canvas) passes for a
+            shown = None  # recording's time bar: shown counts from after the last welcome
+        elif shown is None:
             shown = t - t0
         if not on or streaming(im):
             last, since = b"", None
