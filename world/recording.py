@@ -7,8 +7,8 @@ call), logging a piecewise-constant series (gains, BSO fitness, the leader) only
 changes, then flushes the file at least once a second, so a killed run keeps all but its
 last second. `close` writes the footer and then compacts the file as `rerun rrd optimize`
 does (a few hundred large chunks instead of one per entity per flush, which the viewer
-loads in seconds), replacing it atomically: a kill during compaction leaves the whole
-uncompacted file.
+loads far faster: docs/recording.md), replacing it atomically: a kill during compaction
+leaves the whole uncompacted file.
 
 Both engines use both halves: the in-process engine directly, `launcher spawn` through the
 recorder process (world/recorder.py), which rebuilds the same frames from the world's
