@@ -7,8 +7,8 @@ call), logging a piecewise-constant series (gains, BSO fitness, the leader) only
 changes, then flushes the file at least once a second, so a killed run keeps all but its
 last second. `close` writes the footer and then compacts the file as `rerun rrd optimize`
 does (a few hundred large chunks instead of one per entity per flush, which the viewer
-loads in seconds), replacing it atomically: a kill during compaction leaves the whole
-uncompacted file.
+loads far faster: docs/recording.md), replacing it atomically: a kill during compaction
+leaves the whole uncompacted file.
 
 Both engines use both halves: the in-process engine directly, `launcher spawn` through the
 recorder process (world/recorder.py), which rebuilds the same frames from the world's
@@ -47,6 +47,7 @@ from world.recframe import (  # noqa: F401 - re-exported: the engines import the
     end_line,
     end_lines,
     fault_line,
+    gaps,
     tick_frame,
 )
 
@@ -76,6 +77,7 @@ GAIN_NAMES = ["kxp", "kxi", "kxd", "kyp", "kyi", "kyd", "ktp", "kti", "ktd"]
 FITNESS_NAMES = ["BSO best", "BSO mean"]
 MESSAGE_NAMES = ["delivered", "late", "invalid"]
 STEPWISE = ("gains", "fitness")  # per-robot series logged only where they change
+GAPPED = ("error",)  # per-robot series whose NaN runs are logged by their first row only
 
 
 def package_versions() -> dict[str, str]:
@@ -165,7 +167,10 @@ def blueprint(inboxes: list[int], focus: int) -> Any:
     return rrb.Blueprint(rrb.Horizontal(world, right, column_shares=[11, 9]),
                          rrb.BlueprintPanel(state="collapsed"),
                          rrb.SelectionPanel(state="collapsed"),
-                         rrb.TimePanel(state="collapsed", timeline="step"))
+                         rrb.TimePanel(state="collapsed", timeline="step",
+                                       play_state="following"))  # the time cursor at the
+    # newest data, the last step once loaded, also when the viewer fetches the file itself
+    # (launcher view --web), where it would otherwise start playing from step 0
 
 
 class Recorder:
@@ -200,6 +205,7 @@ class Recorder:
         self.faults_logged: set[tuple[Any, ...]] = set()  # each fault event is logged once
         self.inbox_drawn = np.zeros(n, dtype=bool)  # the last row sent has lines
         self.last_row: dict[str, np.ndarray] = {}  # stepwise series: the row logged last
+        self.gap: dict[str, bool] = {}  # gapped series: the row logged last was a gap
         self.last_step = 0
         self.frames = 0
         self.last_flush = time.monotonic()
@@ -447,6 +453,10 @@ class Recorder:
                 entity = f"robots/{i}/{name}"
                 if name in STEPWISE:
                     self._stepwise(entity, steps[rows], v)
+                elif name in GAPPED:
+                    keep = gaps(v, bool(self.gap.get(entity, False)))
+                    self.gap[entity] = bool(np.isnan(v[-1]).all())
+                    self._cols(entity, steps[rows][keep], S(scalars=v[keep]))
                 else:
                     self._cols(entity, steps[rows], S(scalars=v))
 
