@@ -714,8 +714,9 @@ class Robot:
 
     def _reapproach(self, e: tuple[float, float, float]) -> tuple[float, float]:
         """Go-to-point to REAPPROACH_BACK_M behind the slot; then the PID takes over again."""
-        px = e[0] - REAPPROACH_BACK_M * math.cos(e[2])
-        py = e[1] - REAPPROACH_BACK_M * math.sin(e[2])
+        back = self._clear_back(e) if self.cfg.robust and self.bodies else REAPPROACH_BACK_M
+        px = e[0] - back * math.cos(e[2])
+        py = e[1] - back * math.sin(e[2])
         dist = math.hypot(px, py)
         self.last_error = e
         if e[0] > REAPPROACH_AHEAD_M and abs(e[2]) < REAPPROACH_ALIGNED_RAD:
@@ -741,6 +742,19 @@ class Robot:
         w = max(-self.cfg.w_max_rps, min(self.cfg.w_max_rps, HEADING_GAIN * err))
         v = self.cfg.v_max_mps * min(1.0, dist) * max(0.0, math.cos(err))
         return (v, w)
+
+    def _clear_back(self, e: tuple[float, float, float]) -> float:
+        """Robust, bodies near: how far behind the slot to circle back to, the farthest of
+        REAPPROACH_BACK_M and shorter ones whose point no body keeps out (a point inside a
+        body's keep-out is never reached: the robot circled round it for the rest of a run)."""
+        pts = [(s.range_m * math.cos(s.bearing_rad), s.range_m * math.sin(s.bearing_rad))
+               for s in self.bodies]
+        c, sn = math.cos(e[2]), math.sin(e[2])
+        for back in (REAPPROACH_BACK_M, 0.65, 0.5, 0.35, 0.2):
+            px, py = e[0] - back * c, e[1] - back * sn
+            if all(math.hypot(px - bx, py - by) >= avoidance.DETOUR_CLEAR_M for bx, by in pts):
+                return back
+        return 0.2
 
     def _pid_goal(self, e: tuple[float, float, float]) -> None:
         """Robust, bodies near: the PID heads for the slot again; say so, for the detour and

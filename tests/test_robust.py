@@ -206,3 +206,17 @@ def test_leader_moves_its_v_off_a_body_once_the_route_is_over() -> None:
     away = Seen(7, 1.6, np.pi / 2, None)  # beside me, on no slot: the V stays
     r.bodies = r._find_bodies([away], BODY_SILENT_TICKS + 1)
     assert r._clear_v(0.0, 0.0, [away], 0.0, BODY_SILENT_TICKS + 1) == (0.0, 0.0)
+
+
+def test_circling_back_aims_at_a_point_no_body_keeps_out() -> None:
+    from agents.avoidance import DETOUR_CLEAR_M
+    from agents.formation import Seen
+    from agents.robot import REAPPROACH_BACK_M
+
+    r = _robust(2, leader=False)
+    e = (2.0, 0.0, 0.0)  # my slot 2 m ahead, its heading mine
+    assert r._clear_back(e) == REAPPROACH_BACK_M  # no body: the usual point
+    # a body right on the usual point, 1.2 m ahead: a nearer point behind the slot instead
+    r.bodies = [Seen(7, 2.0 - REAPPROACH_BACK_M, 0.0, None)]
+    back = r._clear_back(e)
+    assert back < REAPPROACH_BACK_M and REAPPROACH_BACK_M - back >= DETOUR_CLEAR_M - 1e-9
