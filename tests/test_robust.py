@@ -216,7 +216,8 @@ def test_circling_back_aims_at_a_point_no_body_keeps_out() -> None:
     r = _robust(2, leader=False)
     e = (2.0, 0.0, 0.0)  # my slot 2 m ahead, its heading mine
     assert r._clear_back(e) == REAPPROACH_BACK_M  # no body: the usual point
-    # a body right on the usual point, 1.2 m ahead: a nearer point behind the slot instead
-    r.bodies = [Seen(7, 2.0 - REAPPROACH_BACK_M, 0.0, None)]
+    # a body 0.9 m ahead, 0.3 m short of the usual point: a point nearer the slot instead,
+    # the farthest back that keeps clear of it
+    r.bodies = [Seen(7, 0.9, 0.0, None)]
     back = r._clear_back(e)
-    assert back < REAPPROACH_BACK_M and REAPPROACH_BACK_M - back >= DETOUR_CLEAR_M - 1e-9
+    assert back == 0.35 and (2.0 - back) - 0.9 >= DETOUR_CLEAR_M
