@@ -716,7 +716,11 @@ def _add_experiment(sub: argparse._SubParsersAction) -> None:  # type: ignore[ty
                     "docs/robust.md)")
     ex.add_argument("--controllers", default=None, metavar="A,B",
                     help="robustness: the controllers to compare (default paper, "
-                    "paper+filter, robust, robust fixed)")
+                    "paper+filter, robust, robust fixed); baselines: only these rows "
+                    "(e.g. 'robust bso,robust fixed')")
+    ex.add_argument("--merge", action="store_true",
+                    help="robustness, baselines: add the rows to those already in --out DIR "
+                    "(a row of the same run replaced) and redo its tables")
     ex.set_defaults(func=cmd_experiment)
 
 
@@ -754,12 +758,32 @@ def cmd_experiment(args: argparse.Namespace) -> int:
             sys.stderr.write(f"launcher: error: --replot: no finished experiment in {out}\n")
             return 2
         return replot(ExperimentConfig(args.name, out, runs, sizes, jobs))
+    ctls, merge = _baseline_rows(args)
     cmd = (f"launcher experiment {args.name} --runs {runs} --sizes {','.join(map(str, sizes))} "
            f"--jobs {jobs} --engine {args.engine}"
-           + (f" --steps {args.steps}" if args.steps else "") + f" --out {out}")
+           + (f" --steps {args.steps}" if args.steps else "")
+           + (f" --controllers '{','.join(ctls)}'" if ctls else "")
+           + (" --merge" if merge else "") + f" --out {out}")
     return run_experiment(ExperimentConfig(
         name=args.name, out=out, runs=runs, sizes=sizes, jobs=jobs, engine=args.engine,
-        steps=args.steps, quiet=args.quiet, command=cmd))
+        steps=args.steps, quiet=args.quiet, command=cmd, controllers=ctls, merge=merge))
+
+
+def _baseline_rows(args: argparse.Namespace) -> tuple[tuple[str, ...] | None, bool]:
+    """--controllers and --merge of `experiment baselines` (checked; other experiments of
+    launcher/experiments.py take neither)."""
+    from launcher.experiments import BASELINE_VARIANTS
+
+    if args.name != "baselines":
+        if args.controllers or args.merge:
+            _fail(f"experiment {args.name} takes no --controllers or --merge")
+        return None, False
+    ctls = tuple(args.controllers.split(",")) if args.controllers else None
+    for c in ctls or ():
+        if c not in BASELINE_VARIANTS:
+            _fail(f"unknown baselines controller {c!r}; controllers: "
+                  f"{', '.join(BASELINE_VARIANTS)}")
+    return ctls, args.merge
 
 
 def _robustness(args: argparse.Namespace) -> int:
@@ -786,7 +810,7 @@ def _robustness(args: argparse.Namespace) -> int:
     rows = rb.run_all(plan, jobs, lambda k, n: progress.update(k) if progress else None)
     if progress:
         progress.close()
-    rb.write(out, rows, cmd)
+    rb.write(out, rows, cmd, merge=args.merge)
     print(f"{len(rows)} runs; table in {out}/robustness.md, figure {out}/robustness.png")
     return 0
 

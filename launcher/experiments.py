@@ -2,6 +2,7 @@
 
     launcher experiment formation|uturn|scalability|baselines|faults [--out DIR] [--runs R]
         [--sizes 5,11] [--jobs J] [--engine inprocess|distributed] [--steps S]
+    launcher experiment baselines [--controllers 'robust bso,robust fixed'] [--merge]
 
 (`faults` is the fault suite of `launcher faults`, N = 11, seeds 1..R: docs/faults.md.)
 
@@ -11,6 +12,12 @@ a process pool (in-process engine) or one `launcher spawn` subprocess at a time 
 and `results.md` (the aggregated table), `series.csv` (each run's swarm-mean error every
 `SERIES_EVERY_STEPS`), PNG figures (launcher.plots) and, for the runs the figures draw in
 detail, their full outputs under `DIR/runs/` (docs/outputs.md).
+
+The baselines table has a `control` column (`--control paper|robust`, docs/robust.md): the
+paper's method under five tuners, and the robust controller under BSO-OS and under its
+fixed set (BASELINE_VARIANTS). `--controllers` runs only some of those rows; `--merge` adds
+the rows to the runs already in DIR (a row of the same run replaced) and redoes the tables
+and figures from all of them, so new rows join a table without re-running the old ones.
 """
 
 from __future__ import annotations
@@ -62,10 +69,29 @@ CONTROLLERS: dict[str, tuple[str, tuple[float, ...] | None]] = {
     "random": ("random", None),  # uniform random search, same budget: the null tuner
     "best-fixed": ("fixed", BEST_FIXED_GAINS),
     "naive-fixed": ("fixed", NAIVE_FIXED_GAINS),  # a plain P controller, gains 0.5
+    "fixed": ("fixed", None),  # the validated set (agents.robot.DEFAULT_FIXED_GAINS)
 }
 CONTROLLER_LABELS = {"bso": "BSO-OS online (paper)", "pso": "PSO online",
                      "random": "random search online", "best-fixed": "best fixed set",
-                     "naive-fixed": "naive fixed set"}
+                     "naive-fixed": "naive fixed set", "fixed": "validated fixed set"}
+# the rows of the baselines table per scenario and N: name -> (--control, controller). The
+# paper's five first (their runs are those of the table before the control column); then
+# the robust controller with its banded BSO-OS and with the fixed set its band is round.
+BASELINE_VARIANTS: dict[str, tuple[str, str]] = {
+    **{c: ("paper", c) for c in ("bso", "pso", "random", "best-fixed", "naive-fixed")},
+    "robust bso": ("robust", "bso"), "robust fixed": ("robust", "fixed")}
+
+
+def variant_of(r: dict[str, Any]) -> str:
+    """The BASELINE_VARIANTS name of a row or table line (old rows have no control: paper)."""
+    control = r.get("control") or "paper"
+    return r["controller"] if control == "paper" else f"{control} {r['controller']}"
+
+
+def variant_label(name: str) -> str:
+    control, ctrl = BASELINE_VARIANTS[name]
+    label = CONTROLLER_LABELS[ctrl]
+    return label if control == "paper" else label.replace(" (paper)", "")
 
 
 def steps_for(n: int, route: str) -> int:
@@ -145,11 +171,13 @@ class ExperimentRun:
     engine: str = "inprocess"
     keep: bool = False  # keep the run's full outputs (DIR/runs/<tag>) for the figures
     faults: str = ""  # a scenario_plan name, or "" for none
+    control: str = "paper"  # ControlSpec.mode (--control)
 
     @property
     def tag(self) -> str:
         change = f"-{self.faults}" if self.faults else ""
-        return f"{self.route}{change}-{self.controller}-n{self.n}-s{self.seed}"
+        control = "" if self.control == "paper" else f"-{self.control}"
+        return f"{self.route}{change}{control}-{self.controller}-n{self.n}-s{self.seed}"
 
     @property
     def cost(self) -> int:
@@ -167,6 +195,8 @@ class ExperimentConfig:
     steps: int | None = None  # override steps_for
     quiet: bool = False
     command: str = ""  # the command line, for results.md
+    controllers: tuple[str, ...] | None = None  # baselines: only these BASELINE_VARIANTS
+    merge: bool = False  # add the rows to those already in `out` (merge_rows)
 
 
 def plan(cfg: ExperimentConfig) -> list[ExperimentRun]:
@@ -188,16 +218,23 @@ def plan(cfg: ExperimentConfig) -> list[ExperimentRun]:
         big = max(cfg.sizes)
         return [spec("straight", n, s, "straight", "bso", s == 1 and n == big)
                 for n in cfg.sizes for s in seeds]
+    variants = cfg.controllers or tuple(BASELINE_VARIANTS)
+    for v in variants:
+        if v not in BASELINE_VARIANTS:
+            raise ValueError(f"unknown baselines controller {v!r}; controllers: "
+                             f"{', '.join(BASELINE_VARIANTS)}")
     out = []
     for sc in BASELINE_SCENARIOS:
         for n in cfg.sizes:
-            for ctrl in CONTROLLERS:
+            for control, ctrl in (BASELINE_VARIANTS[v] for v in variants):
                 if sc.faults:  # 50 s more after the change, to re-form
                     out += [replace(spec(sc.name, n, s, sc.route, ctrl, False),
-                                    faults=sc.faults, steps=cfg.steps or change_step(n) + 800)
+                                    faults=sc.faults, steps=cfg.steps or change_step(n) + 800,
+                                    control=control)
                             for s in seeds]
                 else:
-                    out += [spec(sc.name, n, s, sc.route, ctrl, False) for s in seeds]
+                    out += [replace(spec(sc.name, n, s, sc.route, ctrl, False), control=control)
+                            for s in seeds]
     return out
 
 
@@ -253,7 +290,7 @@ def run_spec(run: ExperimentRun) -> RunSpec:
     tuning, gains = CONTROLLERS[run.controller]
     plan = scenario_plan(run.faults, run.n) if run.faults else None
     return spec_for(run.n, run.steps, run.seed, run.route, tuning=tuning, fixed_gains=gains,
-                    faults=plan)
+                    faults=plan, mode=run.control)
 
 
 def run_inprocess_spec(run: ExperimentRun, run_dir: Path) -> tuple[float, float]:
@@ -328,13 +365,14 @@ def _mean_sd(vals: list[float]) -> tuple[float | None, float | None]:
 
 
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One table row per (scenario, N, controller, engine): counts over all runs, errors and
-    times (mean, sd) over the runs that converged with a valid V."""
-    groups: dict[tuple[str, int, str, str], list[dict[str, Any]]] = {}
+    """One table row per (scenario, N, control, controller, engine): counts over all runs,
+    errors and times (mean, sd) over the runs that converged with a valid V."""
+    groups: dict[tuple[str, int, str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["scenario"], r["n"], r["controller"], r["engine"]), []).append(r)
+        key = (r["scenario"], r["n"], r["controller"], r["engine"], r.get("control") or "paper")
+        groups.setdefault(key, []).append(r)
     table = []
-    for (scenario, n, ctrl, engine), rs in groups.items():
+    for (scenario, n, ctrl, engine, control), rs in groups.items():
         ok = [r for r in rs if r["convergence_step"] is not None and r["valid_v"]]
         err, err_sd = _mean_sd([r["mean_error_m"] for r in ok])
         conv, conv_sd = _mean_sd([r["convergence_s"] for r in ok])
@@ -353,9 +391,13 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "min_separation_m": min(seps) if seps else None,
             "recovery_s": rec, "recovery_sd_s": rec_sd, "recovered": n_rec,
             "wall_s": float(np.mean([r["wall_s"] for r in rs])),
-            "cpu_s": float(np.mean([r["cpu_s"] for r in rs])),
+            "cpu_s": float(np.mean([r["cpu_s"] for r in rs])), "control": control,
         })
-    return table
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    variants = list(BASELINE_VARIANTS)
+    return sorted(table, key=lambda t: (scenarios.index(t["scenario"]), t["n"],
+                                        variants.index(v) if (v := variant_of(t)) in variants
+                                        else len(variants)))
 
 
 def _f(x: float | None, fmt: str) -> str:
@@ -363,7 +405,8 @@ def _f(x: float | None, fmt: str) -> str:
 
 
 def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
-    head = ["scenario", "N", *(["controller"] if with_controller else []), "engine", "steps",
+    head = ["scenario", "N", *(["control", "controller"] if with_controller else []), "engine",
+            "steps",
             "converged", "error after convergence (m)", "convergence time (s)",
             "median final error, all runs (m)", "peak error once formed (m)",
             *(["recovery after the change (s)"] if with_controller else []),
@@ -374,7 +417,7 @@ def markdown_table(table: list[dict[str, Any]], with_controller: bool) -> str:
             f"{t['error_m']:.4f} ± {t['error_sd_m']:.4f}"
         conv = "-" if t["conv_s"] is None else f"{t['conv_s']:.1f} ± {t['conv_sd_s']:.1f}"
         cells = [t["scenario"], str(t["n"]),
-                 *([CONTROLLER_LABELS[t["controller"]]] if with_controller else []),
+                 *([t["control"], variant_label(variant_of(t))] if with_controller else []),
                  t["engine"], str(t["steps"]), f"{t['converged']}/{t['runs']}", err, conv,
                  _f(t["final_error_all_m"], ".4f"), _f(t["peak_after_formed_m"], ".3f"),
                  *([_recovery(t)] if with_controller else []),
@@ -407,15 +450,16 @@ def write_tables(out: Path, rows: list[dict[str, Any]], table: list[dict[str, An
         w.writerows([_csv_value(v) for v in t.values()] for t in table)
     with open(out / "series.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["scenario", "n", "controller", "engine", "seed", "step", "mean_err"])
+        w.writerow(["scenario", "n", "controller", "engine", "seed", "step", "mean_err",
+                    "control"])
         for r in rows:
             for j, e in enumerate(r["series"]):
                 w.writerow([r["scenario"], r["n"], r["controller"], r["engine"], r["seed"],
-                            j * SERIES_EVERY_STEPS, f"{e:.6g}"])
+                            j * SERIES_EVERY_STEPS, f"{e:.6g}", r.get("control") or "paper"])
 
 
 def write_markdown(cfg: ExperimentConfig, out: Path, table: list[dict[str, Any]],
-                   figures: list[tuple[str, str]], timing: dict[str, float]) -> Path:
+                   figures: list[tuple[str, str]], timing: dict[str, Any]) -> Path:
     ncpu = os.cpu_count()
     text = [f"# Experiment `{cfg.name}`\n",
             f"Command: `{cfg.command}`  \n"
@@ -427,6 +471,8 @@ def write_markdown(cfg: ExperimentConfig, out: Path, table: list[dict[str, Any]]
             "every follower tracking and a valid V; error and time columns are mean ± sd over "
             "those runs. 'median final error' is over all runs (last 100 steps); 'peak error "
             "once formed' is the worst swarm-mean error after it first fell below 0.1 m.\n",
+            *[f"Merged with the rows of an earlier `{m['command']}` (its runs are not re-run; "
+              f"a row of a run made again is replaced).\n" for m in timing.get("merged", [])],
             markdown_table(table, cfg.name == "baselines")]
     text += [f"![{caption}]({name})\n" for name, caption in figures]
     path = out / "results.md"
@@ -448,14 +494,30 @@ def load_rows(out: Path) -> list[dict[str, Any]]:
             for k in floats:
                 row[k] = None if r.get(k, "") == "" else float(r[k])
             row["valid_v"] = r["valid_v"] == "True"
+            row["control"] = r.get("control") or "paper"  # runs.csv before the control column
             row["series"] = []
             rows.append(row)
-    index = {(r["scenario"], r["n"], r["controller"], r["engine"], r["seed"]): r for r in rows}
+    index = {run_key(r): r for r in rows}
     with open(out / "series.csv") as f:
         for s in csv.DictReader(f):
-            key = (s["scenario"], int(s["n"]), s["controller"], s["engine"], int(s["seed"]))
+            key = (s["scenario"], int(s["n"]), s["controller"], s["engine"], int(s["seed"]),
+                   s.get("control") or "paper")
             index[key]["series"].append(float(s["mean_err"]))
     return rows
+
+
+def run_key(r: dict[str, Any]) -> tuple[Any, ...]:
+    """What names one run of an experiment (its row in runs.csv)."""
+    return (r["scenario"], r["n"], r["controller"], r["engine"], r["seed"],
+            r.get("control") or "paper")
+
+
+def merge_rows(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of both: a new row replaces an old one of the same run (run_key) in its
+    place; the other new rows come after the old ones."""
+    fresh = {run_key(r): r for r in new}
+    out = [fresh.pop(run_key(r), r) for r in old]
+    return out + [r for r in new if run_key(r) in fresh]
 
 
 def replot(cfg: ExperimentConfig) -> int:
@@ -490,8 +552,13 @@ def run_experiment(cfg: ExperimentConfig) -> int:
     rows = run_all(specs, cfg.out, cfg.jobs, done)
     bar.close()
     wall = time.monotonic() - t0
-    timing = {"wall_s": wall, "cpu_s": sum(r["cpu_s"] for r in rows), "load_start": load0,
-              "load_end": os.getloadavg()[0]}
+    timing: dict[str, Any] = {"wall_s": wall, "cpu_s": sum(r["cpu_s"] for r in rows),
+                              "load_start": load0, "load_end": os.getloadavg()[0]}
+    if cfg.merge and (cfg.out / "runs.csv").exists():
+        rows = merge_rows(load_rows(cfg.out), rows)
+        prev = json.loads((cfg.out / "experiment.json").read_text())
+        timing["merged"] = [*prev.get("merged", []),
+                            {k: prev[k] for k in ("command", "runs", "wall_s", "cpu_s")}]
     table = aggregate(rows)
     write_tables(cfg.out, rows, table)
     figures = plots.experiment_figures(cfg.name, cfg.out, rows, table)
@@ -500,6 +567,7 @@ def run_experiment(cfg: ExperimentConfig) -> int:
         {"name": cfg.name, "command": cfg.command, "runs": cfg.runs, "sizes": cfg.sizes,
          "jobs": cfg.jobs, "engine": cfg.engine, **timing}, indent=1) + "\n")
     conv = sum(t["converged"] for t in table)
-    print(f"{cfg.name}: {len(rows)} runs in {wall:.0f} s, {conv} converged; "
+    merged = f" (with {len(rows) - len(specs)} earlier rows)" if len(rows) > len(specs) else ""
+    print(f"{cfg.name}: {len(specs)} runs in {wall:.0f} s{merged}, {conv} converged; "
           f"table and figures in {md.parent}/ (results.md, table.csv, runs.csv)")
     return 0

@@ -20,7 +20,8 @@ GAINS = ("k_xp", "k_xi", "k_xd", "k_yp", "k_yi", "k_yd", "k_θp", "k_θi", "k_θ
 SIDE_COLOURS = {1: "tab:blue", -1: "tab:red", 0: "grey"}
 DPI = 64  # keeps every PNG under 300 KB (Fig. 11 at N = 51 is the largest, ~230 KB)
 CONTROLLER_COLOURS = {"bso": "tab:blue", "pso": "tab:orange", "random": "tab:green",
-                      "best-fixed": "tab:purple", "naive-fixed": "tab:grey"}
+                      "best-fixed": "tab:purple", "naive-fixed": "tab:grey",
+                      "robust bso": "tab:red", "robust fixed": "tab:brown"}  # BASELINE_VARIANTS
 
 
 def _plt():  # type: ignore[no-untyped-def]
@@ -195,11 +196,11 @@ def scalability(table: list[dict[str, Any]], path: Path, caption: str) -> None:
 def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
     """Converged runs, error after convergence and convergence time per controller."""
     plt = _plt()
-    from launcher.experiments import CONTROLLER_LABELS
+    from launcher.experiments import BASELINE_VARIANTS, variant_label, variant_of
 
     cases = sorted({(t["scenario"], t["n"]) for t in table})
-    ctrls = [c for c in CONTROLLER_LABELS if any(t["controller"] == c for t in table)]
-    cell = {(t["scenario"], t["n"], t["controller"]): t for t in table}
+    ctrls = [c for c in BASELINE_VARIANTS if any(variant_of(t) == c for t in table)]
+    cell = {(t["scenario"], t["n"], variant_of(t)): t for t in table}
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     width = 0.8 / len(ctrls)
     x = np.arange(len(cases))
@@ -214,13 +215,18 @@ def baselines(table: list[dict[str, Any]], path: Path, caption: str) -> None:
             else:
                 vals = [(t[m] or 0.0) if t else 0.0 for t in ts]
             ax.bar(x + (j - (len(ctrls) - 1) / 2) * width, vals, width,
-                   color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
+                   color=CONTROLLER_COLOURS[c], label=_control_label(c, variant_label(c)))
         ax.set_xticks(x, [f"{_short(sc)}\nN={n}" for sc, n in cases], fontsize=8)
         ax.set_ylabel(label)
     axes[0].set_ylim(0.0, 1.7)  # room for the legend above the bars
     axes[0].legend(fontsize=7, loc="upper center", ncol=2)
     fig.suptitle(caption, fontsize=10)
     _save(fig, path)
+
+
+def _control_label(variant: str, label: str) -> str:
+    """A legend entry: the robust rows say so (the paper's keep their labels)."""
+    return f"robust: {label}" if variant.startswith("robust") else label
 
 
 def _short(scenario: str) -> str:
@@ -232,7 +238,13 @@ def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> N
     """Median (over seeds) swarm-mean error over time per controller, one panel per case,
     at most 4 panels a row."""
     plt = _plt()
-    from launcher.experiments import CONTROLLER_LABELS, DT_S, SERIES_EVERY_STEPS
+    from launcher.experiments import (
+        BASELINE_VARIANTS,
+        DT_S,
+        SERIES_EVERY_STEPS,
+        variant_label,
+        variant_of,
+    )
 
     cases = sorted({(r["scenario"], r["n"]) for r in rows})
     cols = min(4, len(cases))
@@ -242,15 +254,16 @@ def controller_series(rows: list[dict[str, Any]], path: Path, caption: str) -> N
     for ax in axes[len(cases):]:
         ax.set_visible(False)
     for ax, (sc, n) in zip(axes, cases, strict=False):
-        for c in CONTROLLER_LABELS:
-            rs = [r for r in rows if r["scenario"] == sc and r["n"] == n and r["controller"] == c]
+        for c in BASELINE_VARIANTS:
+            rs = [r for r in rows if r["scenario"] == sc and r["n"] == n and variant_of(r) == c]
             if not rs:
                 continue
             m = min(len(r["series"]) for r in rs)
             a = np.asarray([r["series"][:m] for r in rs], dtype=float)
             med = _nanmedian(a)
             t = np.arange(m) * SERIES_EVERY_STEPS * DT_S
-            ax.plot(t, med, lw=0.9, color=CONTROLLER_COLOURS[c], label=CONTROLLER_LABELS[c])
+            ax.plot(t, med, lw=0.9, color=CONTROLLER_COLOURS[c],
+                    label=_control_label(c, variant_label(c)))
         ax.set_yscale("log")
         ax.axhline(0.1, ls="--", color="k", lw=0.8)
         ax.set_title(f"{_short(sc)}, N = {n}", fontsize=9)

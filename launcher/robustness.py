@@ -2,7 +2,7 @@
 other tuners) under realistic sensing and repeated faults (docs/robust.md).
 
     launcher experiment robustness [--sizes 11,21] [--runs R] [--jobs J] [--cases a,b]
-        [--out DIR]
+        [--controllers c,d] [--out DIR] [--merge]
 
 A case is a named fault plan and route (CASES); every case runs for every size, every
 controller (CONTROLLERS: control mode x tuning) and seeds 1..R, in-process. Per run: did it
@@ -10,7 +10,9 @@ converge (the swarm-mean true error stays below 0.1 m to the end, from a step at
 before the end), the mean error after
 convergence (steps from convergence to the end), the tail error (last 100 steps), the
 minimum separation, whether the final follow graph is a valid V. Out: DIR/runs.csv,
-DIR/table.csv, DIR/robustness.md and DIR/robustness.png.
+DIR/table.csv, DIR/robustness.md and DIR/robustness.png. With `--merge` the new rows join
+those already in DIR/runs.csv (a row of the same case, controller, N and seed is replaced),
+so controllers or seeds measured at different times make one table.
 """
 
 from __future__ import annotations
@@ -27,7 +29,18 @@ from typing import Any
 
 from launcher.engine import run_inprocess
 from launcher.experiments import steps_for
-from model.faultplan import Crash, Drop, Fault, FaultPlan, Noise, Partition
+from model.faultplan import (
+    Actuation,
+    Bias,
+    Crash,
+    Drop,
+    Dropout,
+    Fault,
+    FaultPlan,
+    Noise,
+    Partition,
+    Restart,
+)
 from model.spec import spec_for
 
 BEARING_PER_RANGE = 0.4  # rad of bearing sigma per m of range sigma (5 cm -> 0.02 rad)
@@ -51,6 +64,26 @@ SETTLED_STEPS = 100  # a run converged this many steps (the tail window) before 
 
 def _noise(sigma_m: float) -> tuple[Fault, ...]:
     return (Noise(0, sigma_m, BEARING_PER_RANGE * sigma_m),) if sigma_m else ()
+
+
+def _bias(range_m: float) -> tuple[Fault, ...]:
+    """A constant range bias on every robot's detections, with a bearing bias scaled as the
+    noise cases' (BEARING_PER_RANGE: 2 cm -> 0.008 rad)."""
+    return (Bias(0, range_m, round(BEARING_PER_RANGE * range_m, 6)),)
+
+
+def _slip(rel: float) -> tuple[Fault, ...]:
+    """Wheel slip: the applied v and w each off the command by rel sigma (relative)."""
+    return (Actuation(0, v_rel=rel, w_rel=rel),)
+
+
+def _restart_in_election(n: int, s: int) -> tuple[Fault, ...]:
+    """scenarios/restart-during-election.toml scaled to the run: robot 5 crashes at a
+    quarter of the run, the leader is lost at 0.4 of it, and robot 5 comes back (a fresh
+    process) 1.5 s later, while the election runs (detection ~1.3 s, election ~2.2 s after
+    the loss). Robot 5 (robot N - 1 below N = 6) is a follower when the plan is made."""
+    loss, rid = s * 2 // 5, min(5, n - 1)
+    return (Crash(s // 4, (rid,)), Crash(loss, "leader"), Restart(loss + 15, (rid,)))
 
 
 def _leader_losses(k: int, first: int) -> tuple[Fault, ...]:
@@ -89,9 +122,23 @@ CASES = {
     "partition healed after": Case(
         "partition healed after", "straight",
         lambda n, s: (Partition(200, _halves(n), 1000),)),
+    # realistic sensing and actuation (docs/faults.md: bias, dropout, actuation), from step 0
+    "bias-2cm": Case("bias-2cm", "straight", lambda n, s: _bias(0.02)),
+    "bias-5cm": Case("bias-5cm", "straight", lambda n, s: _bias(0.05)),
+    "dropout-10": Case("dropout-10", "straight", lambda n, s: (Dropout(0, 0.1),)),
+    "dropout-30": Case("dropout-30", "straight", lambda n, s: (Dropout(0, 0.3),)),
+    "slip-5": Case("slip-5", "straight", lambda n, s: _slip(0.05)),
+    "slip-10": Case("slip-10", "straight", lambda n, s: _slip(0.10)),
+    "sensing mix": Case("sensing mix", "straight",  # all four at once, each at its low level
+                        lambda n, s: (_noise(0.02) + _bias(0.02) + (Dropout(0, 0.1),)
+                                      + _slip(0.05))),
+    "restart in election": Case("restart in election", "straight", _restart_in_election),
 }
+SENSING_CASES = ("bias-2cm", "bias-5cm", "dropout-10", "dropout-30", "slip-5", "slip-10",
+                 "sensing mix", "restart in election")
 DEFAULT_CASES = ("clean", "noise-2cm", "noise-5cm", "noise-10cm", "loss-10", "loss-30",
-                 "noise-5cm+loss-10", "2 leader losses", "partition healed after")
+                 "noise-5cm+loss-10", "2 leader losses", "partition healed after",
+                 *SENSING_CASES)
 
 
 @dataclass(frozen=True)
@@ -174,7 +221,9 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "min_separation_m": min(seps, default=None),
             "meets": (len(conv) >= math.ceil(0.9 * len(rs)) and bool(after)
                       and max(after) <= 0.05 and min(seps, default=0) >= 0.5)})
-    return table
+    cases, ctls = list(CASES), list(CONTROLLERS)
+    return sorted(table, key=lambda t: (cases.index(t["case"]), t["n"],
+                                        ctls.index(t["controller"])))
 
 
 def _mean(v: list[float]) -> float | None:
@@ -186,7 +235,8 @@ def _fmt(x: float | None, f: str = ".4f") -> str:
 
 
 def markdown(table: list[dict[str, Any]], command: str) -> str:
-    lines = [f"Made by `{command}`.", "",
+    """The table as markdown; command: how it was made (markdown, e.g. "`launcher ...`")."""
+    lines = [f"Made by {command}.", "",
              "| case | N | controller | converged | error after convergence, mean / max (m) "
              "| valid V | min separation (m) | >= 90 % converge, <= 0.05 m, >= 0.5 m |",
              "|---|---|---|---|---|---|---|---|"]
@@ -230,8 +280,46 @@ def plot(table: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def write(out: Path, rows: list[dict[str, Any]], command: str) -> list[dict[str, Any]]:
+ROW_KEY = ("case", "controller", "n", "seed")
+
+
+def load_rows(out: Path) -> list[dict[str, Any]]:
+    """DIR/runs.csv back as run_one returned its rows."""
+    def num(x: str, f: Callable[[str], Any]) -> Any:
+        return None if x == "" else f(x)
+
+    rows = []
+    with open(out / "runs.csv") as f:
+        for r in csv.DictReader(f):
+            rows.append({**r, "n": int(r["n"]), "seed": int(r["seed"]),
+                         "steps": int(r["steps"]), "converged": r["converged"] == "True",
+                         "valid_v": r["valid_v"] == "True",
+                         **{k: num(r[k], float) for k in ("convergence_s", "error_after_m",
+                                                         "tail_error_m", "min_separation_m")}})
+    return rows
+
+
+def merged(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of both, a new row replacing an old one of the same case, controller, N and
+    seed; in the old order, the new ones after."""
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        return tuple(r[k] for k in ROW_KEY)
+
+    fresh = {key(r): r for r in new}
+    out = [fresh.pop(key(r), r) for r in old]
+    return out + [r for r in new if key(r) in fresh]
+
+
+def write(out: Path, rows: list[dict[str, Any]], command: str,
+          merge: bool = False) -> list[dict[str, Any]]:
+    """Write the experiment to DIR; with merge, joined to the rows already in DIR/runs.csv
+    (and the commands that made them, in experiment.json)."""
     out.mkdir(parents=True, exist_ok=True)
+    commands = [command]
+    if merge and (out / "runs.csv").exists():
+        info = json.loads((out / "experiment.json").read_text())
+        commands = [*info.get("commands", [info["command"]]), command]
+        rows = merged(load_rows(out), rows)
     with open(out / "runs.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
@@ -241,7 +329,9 @@ def write(out: Path, rows: list[dict[str, Any]], command: str) -> list[dict[str,
         w = csv.DictWriter(f, fieldnames=list(table[0]))
         w.writeheader()
         w.writerows(table)
-    (out / "robustness.md").write_text(markdown(table, command))
-    (out / "experiment.json").write_text(json.dumps({"command": command}) + "\n")
+    made_by = ", then ".join(f"`{c}`" for c in commands)
+    (out / "robustness.md").write_text(markdown(table, made_by))
+    (out / "experiment.json").write_text(json.dumps({"command": command,
+                                                     "commands": commands}) + "\n")
     plot(table, out / "robustness.png")
     return table

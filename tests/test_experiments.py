@@ -8,20 +8,31 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from launcher.experiments import (
+    BASELINE_VARIANTS,
+    BEST_FIXED_GAINS,
     CONTROLLERS,
     PAPER_SIZES,
     ExperimentConfig,
+    aggregate,
     change_step,
+    load_rows,
+    markdown_table,
+    merge_rows,
     plan,
+    replot,
+    run_spec,
     scenario_plan,
     scenario_toml,
     steps_for,
+    write_tables,
 )
+from model.spec import spec_for
 
 
 def test_reduced_scalability_sweep(tmp_path: Path) -> None:
@@ -72,12 +83,87 @@ def test_plans() -> None:
     assert {s.route for s in fo} == {"straight"} and sum(s.keep for s in fo) == 1
     assert {s.route for s in plan(cfg("uturn", (11,)))} == {"uturn"}
     bl = plan(cfg("baselines", (11,), runs=2))
-    assert {s.controller for s in bl} == set(CONTROLLERS)
-    assert len(bl) == 5 * len(CONTROLLERS) * 2  # scenarios x controllers x seeds
+    assert {(s.control, s.controller) for s in bl} == set(BASELINE_VARIANTS.values())
+    assert len(bl) == 5 * len(BASELINE_VARIANTS) * 2  # scenarios x controllers x seeds
     assert {s.route for s in bl} == {"straight", "uturn"}
     changed = [s for s in bl if s.faults]
     assert {s.faults for s in changed} == {"removed", "added", "noise"}
     assert all(s.steps == change_step(11) + 800 for s in changed)
+    assert {s.controller for s in bl if s.control == "robust"} == {"bso", "fixed"}
+
+
+def test_baselines_control_column_keeps_the_paper_rows() -> None:
+    """The paper's rows of the baselines plan are the runs they were before the control
+    column (same tags, same specs: the table's old rows stay valid); the robust rows differ
+    only in the control mode; --controllers keeps only the rows it names."""
+    cfg = ExperimentConfig("baselines", Path("x"), 1, (11,), 1)
+    runs = plan(cfg)
+    paper = [r for r in runs if r.control == "paper"]
+    assert [r.controller for r in paper[:5]] == list(CONTROLLERS)[:5]
+    r = next(r for r in paper if r.faults == "noise" and r.controller == "best-fixed")
+    assert r.tag == "straight-noise-best-fixed-n11-s1"
+    assert run_spec(r) == spec_for(11, r.steps, 1, "straight", tuning="fixed",
+                                   fixed_gains=BEST_FIXED_GAINS,
+                                   faults=scenario_plan("noise", 11))
+    rb = next(x for x in runs if x.control == "robust" and x.controller == "bso"
+              and x.scenario == r.scenario)
+    assert rb.tag == "straight-noise-robust-bso-n11-s1"
+    assert run_spec(rb).control.mode == "robust" and run_spec(rb).control.tuning == "bso"
+    fx = run_spec(replace(rb, controller="fixed"))
+    assert fx.control.tuning == "fixed" and fx.control.fixed_gains is None  # the default set
+    only = plan(replace(cfg, controllers=("robust bso", "robust fixed")))
+    assert len(only) == 5 * 2 and {x.control for x in only} == {"robust"}
+    with pytest.raises(ValueError, match="unknown baselines controller 'x'"):
+        plan(replace(cfg, controllers=("x",)))
+
+
+def _bl_row(scenario: str, seed: int, control: str, ctrl: str, err: float) -> dict:  # type: ignore[type-arg]
+    return {"experiment": "baselines", "scenario": scenario, "n": 5, "steps": 100,
+            "seed": seed, "route": "straight", "controller": ctrl, "engine": "inprocess",
+            "faults": "", "control": control, "mean_error_m": err, "convergence_step": 50,
+            "convergence_s": 5.0, "valid_v": True, "min_separation_m": 0.6,
+            "final_untracked": 0, "first_formed_step": 40, "peak_after_formed_m": 0.09,
+            "mean_after_formed_m": err, "recovery_s": None, "wall_s": 1.0, "cpu_s": 1.0,
+            "run_dir": "", "series": [0.5, err]}
+
+
+def test_baselines_merge_table_and_old_files(tmp_path: Path) -> None:
+    """merge_rows replaces a run made again and appends new ones; the table has a control
+    column with the robust rows after the paper's; an experiment written before the control
+    column (no such column in runs.csv and series.csv) still loads and replots as paper."""
+    old = [_bl_row("straight", s, "paper", "bso", 0.01 * s) for s in (1, 2)]
+    new = [_bl_row("straight", 2, "paper", "bso", 0.5), _bl_row("straight", 1, "robust",
+                                                                  "bso", 0.03)]
+    rows = merge_rows(old, new)
+    assert [(r["control"], r["seed"], r["mean_error_m"]) for r in rows] == [
+        ("paper", 1, 0.01), ("paper", 2, 0.5), ("robust", 1, 0.03)]
+    table = aggregate(rows)
+    assert [(t["control"], t["runs"]) for t in table] == [("paper", 2), ("robust", 1)]
+    md = markdown_table(table, with_controller=True)
+    assert md.splitlines()[0].startswith("| scenario | N | control | controller | engine |")
+    assert "| straight | 5 | paper | BSO-OS online (paper) | inprocess |" in md
+    assert "| straight | 5 | robust | BSO-OS online | inprocess |" in md
+    out = tmp_path / "old"
+    out.mkdir()
+    write_tables(out, old, aggregate(old))
+    for name in ("runs.csv", "series.csv"):  # as written before the control column
+        with open(out / name) as f:
+            lines = list(csv.DictReader(f))
+        cols = [c for c in lines[0] if c != "control"]
+        with open(out / name, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(lines)
+    back = load_rows(out)
+    assert [r["control"] for r in back] == ["paper", "paper"]
+    assert back[1]["series"] == [0.5, 0.02]
+    (out / "experiment.json").write_text(json.dumps(
+        {"name": "baselines", "command": "old", "runs": 2, "sizes": [5], "jobs": 1,
+         "engine": "inprocess", "wall_s": 1.0, "cpu_s": 2.0, "load_start": 0.0,
+         "load_end": 0.0}))
+    assert replot(ExperimentConfig("baselines", out, 2, (5,), 1)) == 0
+    assert "| straight | 5 | paper | BSO-OS online (paper) |" in (out / "results.md").read_text()
+    assert (out / "baselines.png").stat().st_size > 1000
 
 
 def test_the_swarm_changing_scenarios(tmp_path: Path) -> None:
@@ -105,6 +191,8 @@ def test_the_swarm_changing_scenarios(tmp_path: Path) -> None:
     (["scalability", "--engine", "cloud"], "invalid choice: 'cloud'"),
     (["faults", "--sizes", "5"], "experiment faults runs its own scenarios"),
     (["formation", "--jobs", "-2"], "--jobs must be in [1, 256]"),
+    (["baselines", "--controllers", "bso,sturdy"], "unknown baselines controller 'sturdy'"),
+    (["formation", "--merge"], "experiment formation takes no --controllers or --merge"),
 ])
 def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "experiment", *args],
@@ -115,7 +203,7 @@ def test_bad_input_one_line_exit_2(args: list[str], needle: str) -> None:
 
 
 def test_transients_and_aggregate() -> None:
-    from launcher.experiments import _transients, aggregate
+    from launcher.experiments import _transients
 
     nan = math.nan
     t = _transients([nan, 0.5, 0.08, 0.3, nan, 0.02, 0.01])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -146,3 +147,68 @@ def test_unstick_escapes_after_a_stall_then_hands_back() -> None:
         r._unstick(0.3, 0.0, 0.0, wedge, heading + np.pi, 0.0)
     assert r.escape_ticks == 0
     assert r._unstick(0.3, 0.25, 0.1, [], 0.0, 0.0) == (0.25, 0.1)  # free again: its own way
+
+
+def test_sensing_cases_plans() -> None:
+    """The sensing and restart cases make the fault plans they name, and each fits a run of
+    N = 11 and 21 (FaultPlan.check: a restart after its crash, ids in range)."""
+    from model.faultplan import Actuation, Bias, Crash, Dropout, Restart
+
+    def faults(case: str, n: int = 11, steps: int = 1000) -> tuple:  # type: ignore[type-arg]
+        return robustness.CASES[case].plan(n, steps)
+
+    assert faults("bias-2cm") == (Bias(0, 0.02, 0.008),)
+    assert faults("bias-5cm") == (Bias(0, 0.05, 0.02),)
+    assert faults("dropout-30") == (Dropout(0, 0.3),)
+    assert faults("slip-10") == (Actuation(0, v_rel=0.1, w_rel=0.1),)
+    mix = faults("sensing mix")
+    assert [type(f).__name__ for f in mix] == ["Noise", "Bias", "Dropout", "Actuation"]
+    assert mix[0] == Noise(0, 0.02, 0.4 * 0.02) and mix[3] == Actuation(0, v_rel=0.05,
+                                                                      w_rel=0.05)
+    # N = 11, 1000 steps: scenarios/restart-during-election.toml exactly
+    assert faults("restart in election") == (Crash(250, (5,)), Crash(400, "leader"),
+                                             Restart(415, (5,)))
+    assert faults("restart in election", 21, 1500) == (Crash(375, (5,)), Crash(600, "leader"),
+                                                       Restart(615, (5,)))
+    for case in robustness.SENSING_CASES:
+        assert case in robustness.DEFAULT_CASES
+        for r in robustness.plan((case,), ("paper",), (5, 11, 21), 1):
+            FaultPlan(robustness.CASES[case].plan(r.n, r.steps)).check(r.n, r.steps)
+
+
+def test_sensing_mix_short_run_counts_every_fault() -> None:
+    """One short run of the mix: every body fault acted (lost detections, biased ones,
+    slipped commands), and its row is complete."""
+    (r,) = robustness.plan(("sensing mix",), ("robust",), (5,), 1, 60)
+    case = robustness.CASES[r.case]
+    spec = spec_for(5, 60, 1, case.route, faults=FaultPlan(case.plan(5, 60)), mode="robust")
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run_inprocess(spec, Path(tmp))
+    body = s["body_faults"]
+    assert body["detections_lost"] > 0 and body["detections_biased"] > 0
+    assert body["commands_slipped"] > 0
+    row = robustness.run_one(r)
+    assert row["case"] == "sensing mix" and row["steps"] == 60 and not row["converged"]
+    assert row["min_separation_m"] > 0.0
+
+
+def test_robustness_merge_replaces_and_appends(tmp_path: Path) -> None:
+    """--merge: the rows of a second call join the first's in DIR (a run made again is
+    replaced), the table covers both, and both commands are named."""
+    def row(ctl: str, seed: int, err: float | None) -> dict:  # type: ignore[type-arg]
+        return {"case": "clean", "controller": ctl, "n": 5, "seed": seed, "steps": 100,
+                "converged": err is not None, "convergence_s": None if err is None else 5.0,
+                "error_after_m": err, "tail_error_m": err or 0.3, "min_separation_m": 0.6,
+                "valid_v": True, "problems": ""}
+
+    robustness.write(tmp_path, [row("paper", 1, 0.01), row("paper", 2, None)], "first")
+    table = robustness.write(tmp_path, [row("robust", 1, 0.02), row("paper", 2, 0.03)],
+                             "second", merge=True)
+    back = robustness.load_rows(tmp_path)
+    assert [(r["controller"], r["seed"], r["error_after_m"]) for r in back] == [
+        ("paper", 1, 0.01), ("paper", 2, 0.03), ("robust", 1, 0.02)]
+    assert [(t["controller"], t["converged"]) for t in table] == [("paper", 2), ("robust", 1)]
+    md = (tmp_path / "robustness.md").read_text()
+    assert md.startswith("Made by `first`, then `second`.")
+    robustness.write(tmp_path, [row("robust", 1, 0.02)], "alone")  # no merge: replaced
+    assert len(robustness.load_rows(tmp_path)) == 1
