@@ -232,7 +232,7 @@ class Robot:
         self.detour_side = 0  # robust: the side of a wall of bodies I go round (0: none)
         self.settle_ticks = 0
         self.cleared_m = 0.0  # robust leader: how far it moved its V off bodies (_clear_v)
-        self.quiet_since: dict[int, int] = {}  # robust leader: sensed id -> tick silent since
+        self.quiet_since: dict[int, int] = {}  # robust: sensed id -> tick silent since
 
         self.fixed = np.asarray(cfg.fixed_gains, dtype=float)
         self.vel_est = SlotVelocityEstimator()
@@ -291,7 +291,7 @@ class Robot:
         if self.leader:
             v, w = self._lead(heading)
             if self.cfg.robust and self.route.done:
-                v, w = self._clear_v(v, w, seen, heading, tick)
+                v, w = self._clear_v(v, w, seen, heading)
         else:
             self._update_roles(view, seen, heading)
             v, w = self._follow(seen, heading)
@@ -409,8 +409,8 @@ class Robot:
         self.goal_bearing = self.route.goal_bearing(heading)
         return cmd
 
-    def _clear_v(self, v: float, w: float, seen: list[Seen], heading: float,
-                 tick: int) -> tuple[float, float]:
+    def _clear_v(self, v: float, w: float, seen: list[Seen],
+                 heading: float) -> tuple[float, float]:
         """Robust leader, route over: while a body (a sensed robot silent for
         BODY_SILENT_TICKS) lies within BODY_CLEAR_M of a slot of the V, drive on along my
         heading at CLEAR_MPS (for at most CLEAR_MAX_M), so the V is not laid over it. Two

@@ -264,13 +264,13 @@ def test_leader_moves_its_v_off_a_body_once_the_route_is_over() -> None:
     live = Seen(8, 3.0, np.pi, {"role": "follower"})
     for k in range(BODY_SILENT_TICKS - 1):  # not yet silent for long enough: stays
         r.bodies = r._find_bodies([on_slot, live], k)
-        assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0, k) == (0.0, 0.0)
+        assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0) == (0.0, 0.0)
     r.bodies = r._find_bodies([on_slot, live], BODY_SILENT_TICKS)
-    assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0, BODY_SILENT_TICKS) == (CLEAR_MPS, 0.0)
+    assert r._clear_v(0.0, 0.0, [on_slot, live], 0.0) == (CLEAR_MPS, 0.0)
     assert "moving the V off the body of robot 7" in r.events
     away = Seen(7, 1.6, np.pi / 2, None)  # beside me, on no slot: the V stays
     r.bodies = r._find_bodies([away], BODY_SILENT_TICKS + 1)
-    assert r._clear_v(0.0, 0.0, [away], 0.0, BODY_SILENT_TICKS + 1) == (0.0, 0.0)
+    assert r._clear_v(0.0, 0.0, [away], 0.0) == (0.0, 0.0)
 
 
 def test_circling_back_aims_at_a_point_no_body_keeps_out() -> None:
