@@ -7,24 +7,34 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from agents.robot import ABLATIONS, BEHAVIOURS, CONTROLS, TUNINGS, RobotConfig, make_config
+from agents.robot import (
+    ABLATIONS,
+    BEHAVIOURS,
+    CONTROLS,
+    TARGET_FILTERS,
+    TUNINGS,
+    RobotConfig,
+    make_config,
+)
 from model.spec import ABLATIONS as SPEC_ABLATIONS
 from model.spec import BEHAVIOURS as SPEC_BEHAVIOURS
 from model.spec import CONTROLS as SPEC_CONTROLS
+from model.spec import TARGET_FILTERS as SPEC_TARGET_FILTERS
 from model.spec import TUNINGS as SPEC_TUNINGS
 from model.spec import RunSpec
 
 if TYPE_CHECKING:
     from agents.api import RobotFactory
 
-assert (BEHAVIOURS, TUNINGS, CONTROLS, ABLATIONS) == \
-    (SPEC_BEHAVIOURS, SPEC_TUNINGS, SPEC_CONTROLS, SPEC_ABLATIONS), \
+assert (BEHAVIOURS, TUNINGS, CONTROLS, ABLATIONS, TARGET_FILTERS) == \
+    (SPEC_BEHAVIOURS, SPEC_TUNINGS, SPEC_CONTROLS, SPEC_ABLATIONS, SPEC_TARGET_FILTERS), \
     "spec and robot disagree"
 
 
 def robot_config(spec: RunSpec) -> RobotConfig:
     c = spec.control
-    cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter, c.mode, c.ignore)
+    cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter, c.mode, c.ignore,
+                      c.target_filter)
     if c.fixed_gains is not None:
         cfg = replace(cfg, fixed_gains=tuple(c.fixed_gains))
     if c.switch_margin != cfg.tuner.switch_margin:

@@ -23,6 +23,7 @@ from agents.formation import Seen
 from agents.modes import CIRCLING, ON_SLOT, Mode, ModeEvent, initial_mode, next_mode
 from agents.pid import IncrementalPid
 from agents.route import LEADER_SPEED_MPS, RouteFollower, point_at, route_length, straight_route
+from agents.tracking import TargetFilter
 from agents.tuner import GainBounds, OnlineTuner, TrackState, TunerConfig
 from model.geometry import L_D_M, LEFT, NO_SIDE, RIGHT, phi_d_for_side, relative_error
 from model.kinematics import DT_S, V_MAX_MPS, W_MAX_RPS, wrap_scalar
@@ -55,6 +56,7 @@ ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 LEADER_ID = 0  # robot 0 starts as the leader (world.lockstep.LEADER_ID)
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baselines (agents.pso)
+TARGET_FILTERS = ("ema", "kalman")  # --target-filter (docs/robust.md)
 CONTROLS = ("paper", "robust")  # the paper's method as published; robust: docs/robust.md
 # groups of broadcast fields the paper does not have (it has role, heading, side and the
 # relayed leader heading): "prog" the leader's route progress (its change per tick is the
@@ -118,6 +120,9 @@ class RobotConfig:
     # broadcast fields beyond the paper's that receivers do not use (ABLATIONS; the
     # ablation of the paper's information, docs/method.md)
     ignore: frozenset[str] = frozenset()
+    # how a follower smooths its target's detections under noise: "ema", the slot-error
+    # filter of weight error_filter; "kalman", agents.tracking (docs/robust.md)
+    target_filter: str = "ema"
 
     def __post_init__(self) -> None:
         if self.behaviour not in BEHAVIOURS:
@@ -134,6 +139,18 @@ class RobotConfig:
             raise ValueError(f"unknown ablation {sorted(self.ignore - set(ABLATIONS))}")
         if self.control not in CONTROLS:
             raise ValueError(f"unknown control {self.control!r}; choose {CONTROLS}")
+        if self.target_filter not in TARGET_FILTERS:
+            raise ValueError(f"unknown target filter {self.target_filter!r}; choose "
+                             f"{TARGET_FILTERS}")
+
+    @property
+    def kalman(self) -> bool:
+        return self.target_filter == "kalman"
+
+    @property
+    def filtering(self) -> bool:
+        """Noisy sensing is smoothed (either filter): the noise-aware pieces are on."""
+        return self.error_filter < 1.0 or self.kalman
 
     @property
     def robust(self) -> bool:
@@ -142,7 +159,8 @@ class RobotConfig:
 
 def make_config(route: str = "straight", behaviour: str = "formation",
                 tuning: str = "bso", error_filter: float = 1.0,
-                control: str = "paper", ignore: tuple[str, ...] = ()) -> RobotConfig:
+                control: str = "paper", ignore: tuple[str, ...] = (),
+                target_filter: str = "ema") -> RobotConfig:
     """The robot configuration of a run, from the options every engine shares."""
     from agents.route import named_route
 
@@ -154,7 +172,7 @@ def make_config(route: str = "straight", behaviour: str = "formation",
         tuner = TunerConfig(noise_weight=ROBUST_NOISE_WEIGHT, bounds=GainBounds(lo, hi))
     return RobotConfig(route=named_route(route), behaviour=behaviour, tuning=tuning,
                        error_filter=error_filter, control=control, tuner=tuner,
-                       ignore=frozenset(ignore))
+                       ignore=frozenset(ignore), target_filter=target_filter)
 
 
 class SlotVelocityEstimator:
@@ -222,6 +240,11 @@ class Robot:
                                   cfg.tuning, noise_rng) if cfg.tuning != "fixed" else None)
         self.ranges: dict[int, tuple[int, float, float]] = {}  # robust: id -> (tick, r1, r2)
         self.range_var = 0.0  # robust: estimated variance of a sensed range (m^2)
+        self.bearing_var = 0.0  # kalman: estimated variance of a sensed bearing (rad^2)
+        self.bearings: dict[int, tuple[int, float, float]] = {}  # kalman: absolute bearings
+        self.tf = TargetFilter(cfg.dt_s)  # kalman: my target's position and speed
+        self.tf_tick = -1  # last tick the target filter was updated
+        self.tick = -1
         self.settling = False  # robust: driving out an offset at a still slot (_settle)
         self.stall_ticks = 0  # robust: ticks held by anti-collision while wanting to move
         self.escape_ticks = 0  # robust: ticks left of an escape (_unstick)
@@ -269,6 +292,7 @@ class Robot:
         heading = float(inbox["heading"])
         seen = self._seen_held(inbox)
         tick = int(inbox["tick"])
+        self.tick = tick
         self.events = []
         self.goal_bearing = None  # where this tick's command heads (own frame)
         self.goal_dist = None
@@ -299,9 +323,10 @@ class Robot:
             self._count_wings(seen)
         near = [(s.range_m, s.bearing_rad) for s in seen]
         # noisy sensing (filter on): the speed cap keeps AVOID_SIGMAS noise spreads more
-        extra = AVOID_SIGMAS * math.sqrt(self.noise_var) if self.cfg.error_filter < 1.0 else 0.0
+        extra = AVOID_SIGMAS * math.sqrt(self.noise_var) if self.cfg.filtering else 0.0
+        if self.cfg.robust or self.cfg.kalman:
+            self._track_ranges(seen, tick, heading)
         if self.cfg.robust:
-            self._track_ranges(seen, tick)
             extra = max(extra, ROBUST_RANGE_SIGMAS * math.sqrt(self.range_var))
         if self.cfg.robust:
             v, w = self._detour(v, w)
@@ -339,10 +364,20 @@ class Robot:
             self.events.append("stalled between bodies: escaping")
         return (v, w)
 
-    def _track_ranges(self, seen: list[Seen], tick: int) -> None:
+    def _track_ranges(self, seen: list[Seen], tick: int, heading: float) -> None:
         """Robust mode: the spread of sensed ranges, from second differences of each
         neighbour's range on successive ticks (white noise of variance s^2 gives second
-        differences of variance 6 s^2; smooth relative motion adds almost nothing in 0.1 s)."""
+        differences of variance 6 s^2; smooth relative motion adds almost nothing in 0.1 s).
+        With the Kalman target filter, the same of bearings (compass frame)."""
+        if self.cfg.kalman:
+            for s in seen:
+                a = heading + s.bearing_rad
+                prev = self.bearings.get(s.id)
+                if prev is not None and prev[0] == tick - 1 and math.isfinite(prev[2]):
+                    d2 = wrap_scalar(a - prev[1]) - wrap_scalar(prev[1] - prev[2])
+                    self.bearing_var += NOISE_EMA * (d2 * d2 / 6.0 - self.bearing_var)
+                a2 = prev[1] if prev is not None and prev[0] == tick - 1 else math.nan
+                self.bearings[s.id] = (tick, a, a2)
         for s in seen:
             prev = self.ranges.get(s.id)
             if prev is not None and prev[0] == tick - 1 and math.isfinite(prev[2]):
@@ -560,12 +595,15 @@ class Robot:
             return self._untracked(lh, heading, seen)  # a straggler: head back, dead-reckoned
         self.target_dist = tgt.range_m
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
+        r_m, b_rad = tgt.range_m, tgt.bearing_rad
+        if self.cfg.kalman:
+            r_m, b_rad = self._filter_target(tgt.range_m, tgt.bearing_rad, heading, th_t, new)
         if self.cfg.robust and self.route_over() and self.leader_heading is not None:
             # the swarm stands still: every slot is laid out along the leader's heading (the
             # paper: the target's), so a target turning on the spot to settle (below) does
             # not swing the slot of every robot behind it
             th_t = self.leader_heading
-        e = relative_error(tgt.range_m, tgt.bearing_rad, th_t, heading, self.cfg.l_d_m,
+        e = relative_error(r_m, b_rad, th_t, heading, self.cfg.l_d_m,
                            phi_d_for_side(self.side))
         cmd = self._track(e, th_t, heading, new_target=new)
         # in formation only through a target that is: "formed" means connected to the leader
@@ -587,7 +625,7 @@ class Robot:
             self.vel_est.reset()
             if self.tuner is not None:
                 self.tuner.restart()
-        elif self.cfg.error_filter < 1.0:
+        elif self.cfg.error_filter < 1.0 and not self.cfg.kalman:
             assert self.last_error is not None  # on a slot since last tick: its error is known
             e = self._filtered(e, self.last_error, dtheta)
         # the velocity estimator sees the raw measurement (fed the filtered one, the two fed
@@ -614,7 +652,7 @@ class Robot:
         self.goal_bearing = math.atan2(e[1], e[0])
         self.goal_dist = err
         v, w = self.pid.command(gains, e)
-        if self.cfg.error_filter < 1.0 and self.formed and e[0] < self._deadband_m() \
+        if self.cfg.filtering and self.formed and e[0] < self._deadband_m() \
                 and self.route_over() and math.hypot(*self.vel_est.vel) < SLOT_STILL_MPS:
             v = 0.0  # noisy sensing, still slot, not clearly behind it: do not creep past it
         return (v, w)
@@ -667,7 +705,9 @@ class Robot:
 
     def _spread_m(self) -> float:
         """Spread of the filtered slot error, from the measured innovation spread (an
-        exponential filter of weight A keeps sqrt(A / (2 - A)))."""
+        exponential filter of weight A keeps sqrt(A / (2 - A))); the Kalman filter's own."""
+        if self.cfg.kalman:
+            return self.tf.spread_m()
         a = self._weight()
         return math.sqrt(self.noise_var * a / (2.0 - a))
 
@@ -690,6 +730,22 @@ class Robot:
         dx, dy = e[0] - px, e[1] - py
         self.noise_var += NOISE_EMA * (0.5 * (dx * dx + dy * dy) - self.noise_var)
         return (px + a * dx, py + a * dy, e[2])
+
+    def _filter_target(self, range_m: float, bearing_rad: float, heading: float,
+                       target_heading: float, new: bool) -> tuple[float, float]:
+        """Kalman mode: my target's detection filtered (agents.tracking), as (range, bearing).
+        A new target, or a gap in tracking, starts the filter afresh; my own move since last
+        tick (the command applied, along my heading then) moves its odometry frame."""
+        if new or self.tf_tick != self.tick - 1 or self.last_heading is None:
+            self.tf.reset()
+        elif self.tf.ready:
+            self.tf.own_move(self.pid.v_prev, self.last_heading)
+        self.tf_tick = self.tick
+        r, b = self.tf.update(range_m, bearing_rad, heading, target_heading,
+                              math.sqrt(self.range_var), math.sqrt(self.bearing_var))
+        # the raw measurement's spread per axis (settle tolerance, anti-collision margin)
+        self.noise_var = 0.5 * (self.range_var + range_m * range_m * self.bearing_var)
+        return r, b
 
     def route_over(self) -> bool:
         """The leader's relayed progress is at the route's end (within its stopping

@@ -29,6 +29,7 @@ from model.spec import (
     INBOXES_DEFAULT,
     MAX_ROBOTS,
     ROBUST_ERROR_FILTER,
+    TARGET_FILTERS,
     TUNINGS,
     ClockSpec,
     ControlSpec,
@@ -101,6 +102,10 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    help="online tuners adopt the optimizer's best gains when they are this "
                    "much better than the gains in use (default 0.1; 0: every update, as in the "
                    "paper's Algorithm 3)")
+    p.add_argument("--target-filter", choices=TARGET_FILTERS, default=None,
+                   help="how a follower smooths its target's noisy detections: ema, the "
+                   "slot-error filter of weight --error-filter (default); kalman, a Kalman "
+                   "filter of the target as a unicycle of unknown speed (docs/robust.md)")
     p.add_argument("--control", choices=CONTROLS, default=None,
                    help="paper: the published method exactly (default); robust: noise-aware "
                    "tuning in a band round a validated gain set, the slot-error filter on "
@@ -193,7 +198,7 @@ SPEC_OPTIONS = (("n", "--n"), ("steps", "--steps"), ("seed", "--seed"), ("route"
                 ("behaviour", "--behaviour"), ("tuning", "--tuning"),
                 ("fixed_gains", "--fixed-gains"), ("error_filter", "--error-filter"),
                 ("switch_margin", "--switch-margin"), ("control", "--control"),
-                ("ablate", "--ablate"),
+                ("ablate", "--ablate"), ("target_filter", "--target-filter"),
                 ("kill_leader_at", "--kill-leader-at"), ("kill", "--kill"), ("drop", "--drop"),
                 ("latency", "--latency"), ("jitter", "--jitter"), ("scenario", "--scenario"),
                 ("no_record", "--no-record"), ("record_inboxes", "--record-inboxes"),
@@ -231,7 +236,8 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
         control = ControlSpec(args.behaviour or "formation", args.tuning or "bso",
                               args.fixed_gains, default_filter(mode) if args.error_filter is None
                               else args.error_filter, 0.1 if args.switch_margin is None
-                              else args.switch_margin, mode, args.ablate or ())
+                              else args.switch_margin, mode, args.ablate or (),
+                              target_filter=getattr(args, "target_filter", None) or "ema")
         inboxes = getattr(args, "record_inboxes", None)  # None: not given; "all": every robot
         record = RecordSpec(not getattr(args, "no_record", False),
                             None if inboxes == "all" else inboxes or INBOXES_DEFAULT)

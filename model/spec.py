@@ -29,6 +29,7 @@ SPEC_SCHEMA = 1  # bump when a field changes meaning
 BEHAVIOURS = ("formation", "flocking")
 TUNINGS = ("bso", "fixed", "pso", "random")  # pso, random: baseline online tuners
 CONTROLS = ("paper", "robust")
+TARGET_FILTERS = ("ema", "kalman")  # agents.robot.TARGET_FILTERS
 ABLATIONS = ("prog", "offsets", "claims")  # agents.robot.ABLATIONS (docs/method.md)
 ROBUST_ERROR_FILTER = 0.3  # --control robust: the slot-error filter unless one is given
 
@@ -61,6 +62,8 @@ class ControlSpec:
     controller: str | None = None  # a user's controller, "module:Class" or "file.py:Class"
     # (agents/api.py, docs/controllers.md); None: the paper's robot
     controller_params: dict[str, Any] | None = None  # its Setup.params (a JSON object)
+    target_filter: str = "ema"  # --target-filter: ema (the slot-error filter), kalman
+    # (agents.tracking: the target as a unicycle of unknown speed; docs/robust.md)
 
     @property
     def user(self) -> bool:
@@ -120,6 +123,7 @@ class RunSpec:
         _choice("control.behaviour", c.behaviour, BEHAVIOURS)
         _choice("control.tuning", c.tuning, TUNINGS)
         _choice("control.mode", c.mode, CONTROLS)
+        _choice("control.target_filter", c.target_filter, TARGET_FILTERS)
         for a in c.ignore:
             _choice("control.ignore", a, ABLATIONS)
         if c.fixed_gains is not None and (len(c.fixed_gains) != GAINS or not all(
@@ -155,7 +159,8 @@ class RunSpec:
                 "route": self.route, "behaviour": c.behaviour, "tuning": c.tuning,
                 "error_filter": c.error_filter, "switch_margin": c.switch_margin,
                 "control": c.mode, **({"ablate": list(c.ignore)} if c.ignore else {}),
-                **({"controller": c.controller} if c.controller is not None else {})}
+                **({"controller": c.controller} if c.controller is not None else {}),
+                **({"target_filter": c.target_filter} if c.target_filter != "ema" else {})}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
