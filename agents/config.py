@@ -34,7 +34,7 @@ assert (BEHAVIOURS, TUNINGS, CONTROLS, ABLATIONS, TARGET_FILTERS) == \
 def robot_config(spec: RunSpec) -> RobotConfig:
     c = spec.control
     cfg = make_config(spec.route, c.behaviour, c.tuning, c.error_filter, c.mode, c.ignore,
-                      c.target_filter)
+                      c.filter_kind)
     if c.fixed_gains is not None:
         cfg = replace(cfg, fixed_gains=tuple(c.fixed_gains))
     if c.switch_margin != cfg.tuner.switch_margin:

@@ -40,6 +40,7 @@ SLOT_STILL_MPS = 0.15  # when its robot is jostled; cruising is 0.25 m/s): the r
 STILL_TICKS = 30  # ... for 3 s in a row (a slot pausing for a jam is not a stopped swarm)
 REAPPROACH_BACK_M = 0.8  # the point it circles back to: this far behind the slot
 REAPPROACH_DONE_M = 0.15
+CLEAR_BACK_RANGE_M = 2.5  # robust: robots this near may keep the point to circle back to
 REAPPROACH_NEAR_M = 0.4  # once there, it stays "there" within this (while turning)
 REAPPROACH_ALIGNED_RAD = 0.3  # and turns on the spot until this close to the slot heading
 ROUTE_END_M = 0.1  # progress this close to the route's length: the route is over
@@ -252,6 +253,7 @@ class Robot:
         self.goal_bearing: float | None = None  # where this tick's command heads (own frame)
         self.goal_dist: float | None = None  # and how far away that is (m), where known
         self.bodies: list[Seen] = []  # robust: sensed robots silent for BODY_SILENT_TICKS
+        self.near: list[Seen] = []  # robust: sensed robots within CLEAR_BACK_RANGE_M
         self.detour_side = 0  # robust: the side of a wall of bodies I go round (0: none)
         self.settle_ticks = 0
         self.cleared_m = 0.0  # robust leader: how far it moved its V off bodies (_clear_v)
@@ -298,6 +300,7 @@ class Robot:
         self.goal_dist = None
         if self.cfg.robust:
             self.bodies = self._find_bodies(seen, tick)
+            self.near = [s for s in seen if s.range_m < CLEAR_BACK_RANGE_M]
         if self.cfg.behaviour == "formation":
             if self.formed:
                 self.formed_tick = tick
@@ -770,7 +773,7 @@ class Robot:
 
     def _reapproach(self, e: tuple[float, float, float]) -> tuple[float, float]:
         """Go-to-point to REAPPROACH_BACK_M behind the slot; then the PID takes over again."""
-        back = self._clear_back(e) if self.cfg.robust and self.bodies else REAPPROACH_BACK_M
+        back = self._clear_back(e) if self.cfg.robust and self.near else REAPPROACH_BACK_M
         px = e[0] - back * math.cos(e[2])
         py = e[1] - back * math.sin(e[2])
         dist = math.hypot(px, py)
@@ -800,11 +803,14 @@ class Robot:
         return (v, w)
 
     def _clear_back(self, e: tuple[float, float, float]) -> float:
-        """Robust, bodies near: how far behind the slot to circle back to, the farthest of
-        REAPPROACH_BACK_M and shorter ones whose point no body keeps out (a point inside a
-        body's keep-out is never reached: the robot circled round it for the rest of a run)."""
+        """Robust, robots near: how far behind the slot to circle back to, the farthest of
+        REAPPROACH_BACK_M and shorter ones whose point no robot keeps out (a point inside a
+        body's keep-out is never reached: the robot circled round it for the rest of a run;
+        a live one may never leave it: my own follower, on its slot behind me, or robots
+        waiting at my wing's join point, held a robot there for the rest of a run, N = 51,
+        seed 4). My target is not in the way (the slot is behind it)."""
         pts = [(s.range_m * math.cos(s.bearing_rad), s.range_m * math.sin(s.bearing_rad))
-               for s in self.bodies]
+               for s in self.near if s.id != self.target]
         c, sn = math.cos(e[2]), math.sin(e[2])
         for back in (REAPPROACH_BACK_M, 0.65, 0.5, 0.35, 0.2):
             px, py = e[0] - back * c, e[1] - back * sn

@@ -104,8 +104,9 @@ def _add_run_options(p: argparse.ArgumentParser, default_n: int, default_steps: 
                    "paper's Algorithm 3)")
     p.add_argument("--target-filter", choices=TARGET_FILTERS, default=None,
                    help="how a follower smooths its target's noisy detections: ema, the "
-                   "slot-error filter of weight --error-filter (default); kalman, a Kalman "
-                   "filter of the target as a unicycle of unknown speed (docs/robust.md)")
+                   "slot-error filter of weight --error-filter (the default of --control "
+                   "paper); kalman, a Kalman filter of the target as a unicycle of unknown "
+                   "speed (the default of --control robust; docs/robust.md)")
     p.add_argument("--control", choices=CONTROLS, default=None,
                    help="paper: the published method exactly (default); robust: noise-aware "
                    "tuning in a band round a validated gain set, the slot-error filter on "
@@ -237,7 +238,7 @@ def spec_from_args(args: argparse.Namespace, command: str) -> RunSpec:
                               args.fixed_gains, default_filter(mode) if args.error_filter is None
                               else args.error_filter, 0.1 if args.switch_margin is None
                               else args.switch_margin, mode, args.ablate or (),
-                              target_filter=getattr(args, "target_filter", None) or "ema")
+                              target_filter=getattr(args, "target_filter", None))
         inboxes = getattr(args, "record_inboxes", None)  # None: not given; "all": every robot
         record = RecordSpec(not getattr(args, "no_record", False),
                             None if inboxes == "all" else inboxes or INBOXES_DEFAULT)

@@ -51,6 +51,7 @@ CONTROLLERS: dict[str, dict[str, Any]] = {  # label -> ControlSpec fields (spec_
     "robust": {"mode": "robust"},
     "robust fixed": {"mode": "robust", "tuning": "fixed"},
     "robust pso": {"mode": "robust", "tuning": "pso"},
+    "robust ema": {"mode": "robust", "target_filter": "ema"},  # the slot-error filter (before)
     "robust kalman": {"mode": "robust", "target_filter": "kalman"},  # agents.tracking
     # the ablation of the paper's information (docs/method.md): receivers leave unused
     "paper -prog": {"ignore": ("prog",)},

@@ -38,6 +38,13 @@ def default_filter(mode: str) -> float:
     """The slot-error filter weight of a control mode when none is given: 1 (no filter,
     the paper's) for paper, ROBUST_ERROR_FILTER for robust."""
     return ROBUST_ERROR_FILTER if mode == "robust" else 1.0
+
+
+def default_target_filter(mode: str) -> str:
+    """How a control mode smooths its target's detections when not told: the slot-error
+    filter ("ema", of weight error_filter) for paper, the Kalman filter for robust."""
+    return "kalman" if mode == "robust" else "ema"
+
 MAX_ROBOTS = 1000  # the CLI's bound (a larger start is refused by placement, one line)
 INBOXES_DEFAULT = (0, 1)  # robots whose inbox lines the recording draws: the leader, robot 1
 GAINS = 9  # kp, ki, kd for each of x, y, theta (eqs. 11-14)
@@ -62,8 +69,14 @@ class ControlSpec:
     controller: str | None = None  # a user's controller, "module:Class" or "file.py:Class"
     # (agents/api.py, docs/controllers.md); None: the paper's robot
     controller_params: dict[str, Any] | None = None  # its Setup.params (a JSON object)
-    target_filter: str = "ema"  # --target-filter: ema (the slot-error filter), kalman
-    # (agents.tracking: the target as a unicycle of unknown speed; docs/robust.md)
+    target_filter: str | None = None  # --target-filter: ema (the slot-error filter),
+    # kalman (agents.tracking: the target as a unicycle of unknown speed; docs/robust.md);
+    # None: the mode's (default_target_filter)
+
+    @property
+    def filter_kind(self) -> str:
+        """The target filter this run uses (target_filter, or the mode's default)."""
+        return self.target_filter or default_target_filter(self.mode)
 
     @property
     def user(self) -> bool:
@@ -123,7 +136,8 @@ class RunSpec:
         _choice("control.behaviour", c.behaviour, BEHAVIOURS)
         _choice("control.tuning", c.tuning, TUNINGS)
         _choice("control.mode", c.mode, CONTROLS)
-        _choice("control.target_filter", c.target_filter, TARGET_FILTERS)
+        if c.target_filter is not None:
+            _choice("control.target_filter", c.target_filter, TARGET_FILTERS)
         for a in c.ignore:
             _choice("control.ignore", a, ABLATIONS)
         if c.fixed_gains is not None and (len(c.fixed_gains) != GAINS or not all(
@@ -160,7 +174,7 @@ class RunSpec:
                 "error_filter": c.error_filter, "switch_margin": c.switch_margin,
                 "control": c.mode, **({"ablate": list(c.ignore)} if c.ignore else {}),
                 **({"controller": c.controller} if c.controller is not None else {}),
-                **({"target_filter": c.target_filter} if c.target_filter != "ema" else {})}
+                **({"target_filter": c.filter_kind} if c.filter_kind != "ema" else {})}
 
     # -- serialisation ----------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
