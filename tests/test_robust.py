@@ -73,14 +73,19 @@ def test_robust_differs_from_paper_and_is_seeded() -> None:
 
 
 def test_robust_range_noise_estimate() -> None:
-    """Second differences of a neighbour's range recover the range noise's spread."""
+    """Second differences of a neighbour's range recover the range noise's spread, and
+    those of its bearing (in the compass frame, while I turn) the bearing noise's."""
     r = Robot(1, robot_config(spec_for(3, 10, 1, mode="robust")), 1, leader=False)
     rng = np.random.default_rng(5)
     from agents.formation import Seen
 
     for k in range(2000):
-        r._track_ranges([Seen(2, 3.0 + 0.001 * k + 0.04 * rng.standard_normal(), 0.1, None)], k)
+        heading = 0.05 * k  # I turn; the neighbour's compass bearing drifts slowly
+        brg = 0.1 + 0.0005 * k - heading + 0.015 * rng.standard_normal()
+        r._track_ranges([Seen(2, 3.0 + 0.001 * k + 0.04 * rng.standard_normal(), brg, None)],
+                        k, heading)
     assert 0.03 < np.sqrt(r.range_var) < 0.05
+    assert 0.011 < np.sqrt(r.bearing_var) < 0.019
 
 
 def test_spawn_robust_equals_simulate(tmp_path: Path) -> None:
@@ -273,16 +278,19 @@ def test_leader_moves_its_v_off_a_body_once_the_route_is_over() -> None:
     assert r._clear_v(0.0, 0.0, [away], 0.0) == (0.0, 0.0)
 
 
-def test_circling_back_aims_at_a_point_no_body_keeps_out() -> None:
+def test_circling_back_aims_at_a_point_no_robot_keeps_out() -> None:
     from agents.avoidance import DETOUR_CLEAR_M
     from agents.formation import Seen
     from agents.robot import REAPPROACH_BACK_M
 
     r = _robust(2, leader=False)
     e = (2.0, 0.0, 0.0)  # my slot 2 m ahead, its heading mine
-    assert r._clear_back(e) == REAPPROACH_BACK_M  # no body: the usual point
-    # a body 0.9 m ahead, 0.3 m short of the usual point: a point nearer the slot instead,
+    assert r._clear_back(e) == REAPPROACH_BACK_M  # nobody near: the usual point
+    # a robot 0.9 m ahead (a body, or a live one: my follower on its slot, robots waiting
+    # at the join point), 0.3 m short of the usual point: a point nearer the slot instead,
     # the farthest back that keeps clear of it
-    r.bodies = [Seen(7, 0.9, 0.0, None)]
+    r.near = [Seen(7, 0.9, 0.0, None)]
     back = r._clear_back(e)
     assert back == 0.35 and (2.0 - back) - 0.9 >= DETOUR_CLEAR_M
+    r.target = 7  # my target is never in the way (my slot is behind it)
+    assert r._clear_back(e) == REAPPROACH_BACK_M

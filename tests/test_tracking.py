@@ -89,3 +89,18 @@ def test_a_jump_restarts_the_filter() -> None:
     r, b = tf.update(3.0, -0.5, 0.0, 0.0, 0.05, 0.02)
     assert tf.restarts == 1
     assert (r, b) == pytest.approx((3.0, -0.5), abs=1e-9)
+
+
+def test_each_mode_has_its_filter_and_a_bad_one_is_one_line() -> None:
+    from agents.config import robot_config
+    from model.spec import RunSpec, SpecError, spec_for
+
+    assert not robot_config(spec_for(3, 10, 1)).kalman  # the paper's method: unchanged
+    assert robot_config(spec_for(3, 10, 1, mode="robust")).kalman
+    ema = spec_for(3, 10, 1, mode="robust", target_filter="ema")
+    assert not robot_config(ema).kalman and "target_filter" not in ema.describe()
+    assert spec_for(3, 10, 1, mode="robust").describe()["target_filter"] == "kalman"
+    d = spec_for(3, 10, 1).to_dict()
+    d["control"]["target_filter"] = "median"
+    with pytest.raises(SpecError, match="control.target_filter"):
+        RunSpec.from_dict(d)
