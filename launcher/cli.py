@@ -854,11 +854,17 @@ def _robustness(args: argparse.Namespace) -> int:
     cmd = (f"launcher experiment robustness --cases '{','.join(cases)}' --controllers "
            f"'{','.join(ctls)}' --sizes {','.join(map(str, sizes))} --runs {runs}"
            + (f" --steps {args.steps}" if args.steps else ""))
+    partial = out / rb.PARTIAL  # rows saved as they end: a stopped experiment resumes
+    again = sum(1 for r in plan if rb.run_key(r) in rb.done_rows(partial))
+    if again:
+        print(f"resuming: {again} of {len(plan)} runs already done ({partial})")
     progress = None if args.quiet else Progress(len(plan), "robustness")
-    rows = rb.run_all(plan, jobs, lambda k, n: progress.update(k) if progress else None)
+    rows = rb.run_all(plan, jobs, lambda k, n: progress.update(k) if progress else None,
+                      partial)
     if progress:
         progress.close()
     rb.write(out, rows, cmd, merge=args.merge)
+    partial.unlink(missing_ok=True)
     print(f"{len(rows)} runs; table in {out}/robustness.md, figure {out}/robustness.png")
     return 0
 

@@ -190,15 +190,60 @@ def row_of(s: dict[str, Any], series: list[float], steps: int) -> dict[str, Any]
             "problems": "; ".join(s.get("v_problems") or [])[:200]}
 
 
-def run_all(runs: list[Run], jobs: int, on_done: Callable[[int, int], None]) -> list[dict]:
-    order = sorted(range(len(runs)), key=lambda i: -runs[i].n * runs[i].steps)
-    rows: dict[int, dict[str, Any]] = {}
-    ctx = multiprocessing.get_context("forkserver")
-    with ctx.Pool(max(1, min(jobs, len(runs)))) as pool:
-        it = pool.imap_unordered(_indexed, [(i, runs[i]) for i in order])
-        for k, (i, row) in enumerate(it):
-            rows[i] = row
-            on_done(k + 1, len(runs))
+PARTIAL = "partial.jsonl"  # DIR/partial.jsonl: the rows of an unfinished experiment
+
+
+def run_key(r: Run) -> tuple[Any, ...]:
+    return (r.case, r.controller, r.n, r.seed, r.steps)
+
+
+def _row_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    return (row["case"], row["controller"], row["n"], row["seed"], row["steps"])
+
+
+def done_rows(partial: Path | None) -> dict[tuple[Any, ...], dict[str, Any]]:
+    """The rows an interrupted experiment saved in `partial` (one JSON object per line; a
+    line cut short by the interrupt is skipped)."""
+    out: dict[tuple[Any, ...], dict[str, Any]] = {}
+    if partial is None or not partial.exists():
+        return out
+    for line in partial.read_text().splitlines():
+        try:
+            row = json.loads(line)
+            out[_row_key(row)] = row
+        except (ValueError, KeyError, TypeError):
+            continue
+    return out
+
+
+def run_all(runs: list[Run], jobs: int, on_done: Callable[[int, int], None],
+            partial: Path | None = None) -> list[dict]:
+    """Every run's row, in the plan's order. With `partial`, each row is appended to that
+    file as its run ends, and the runs whose rows it already holds (an experiment stopped
+    before it finished) are not run again."""
+    have = done_rows(partial)
+    rows: dict[int, dict[str, Any]] = {i: have[run_key(r)] for i, r in enumerate(runs)
+                                       if run_key(r) in have}
+    todo = sorted((i for i in range(len(runs)) if i not in rows),
+                  key=lambda i: -runs[i].n * runs[i].steps)
+    if rows:
+        on_done(len(rows), len(runs))
+    if partial is not None and partial.exists() and partial.stat().st_size:
+        with open(partial, "rb+") as f:  # a line cut short ends where the new ones begin
+            f.seek(-1, 2)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
+    if todo:
+        ctx = multiprocessing.get_context("forkserver")
+        with ctx.Pool(max(1, min(jobs, len(todo)))) as pool:
+            it = pool.imap_unordered(_indexed, [(i, runs[i]) for i in todo])
+            for i, row in it:
+                rows[i] = row
+                if partial is not None:
+                    partial.parent.mkdir(parents=True, exist_ok=True)
+                    with open(partial, "a") as f:
+                        f.write(json.dumps(row) + "\n")
+                on_done(len(rows), len(runs))
     return [rows[i] for i in range(len(runs))]
 
 

@@ -116,6 +116,24 @@ def test_robustness_experiment_small(tmp_path: Path) -> None:
         robustness.plan(("nope",), ("paper",), (5,), 1)
 
 
+def test_robustness_experiment_resumes_from_its_saved_rows(tmp_path: Path) -> None:
+    """Each row is saved as its run ends; a stopped experiment run again keeps the saved
+    rows (not re-run: the marked one comes back as saved) and runs only the rest, a line
+    cut short by the interrupt ignored."""
+    import json
+
+    runs = robustness.plan(("clean",), ("robust",), (3,), 2, 30)
+    partial = tmp_path / robustness.PARTIAL
+    first = robustness.run_one(runs[0])
+    partial.write_text(json.dumps({**first, "marked": True}) + "\n" + '{"case": "cle')
+    calls: list[int] = []
+    rows = robustness.run_all(runs, 1, lambda k, n: calls.append(k), partial)
+    assert rows[0]["marked"] and "marked" not in rows[1] and rows[1]["seed"] == 2
+    assert calls[-1] == 2
+    saved = robustness.done_rows(partial)
+    assert len(saved) == 2 and saved[robustness.run_key(runs[1])] == rows[1]
+
+
 def test_cli_control_flag(tmp_path: Path) -> None:
     p = subprocess.run([sys.executable, "-m", "launcher.cli", "simulate", "--n", "3",
                         "--steps", "5", "--control", "sturdy"], capture_output=True, text=True)
