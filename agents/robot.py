@@ -53,6 +53,7 @@ DEADBAND_SIGMAS = 3.0
 NOISE_EMA = 0.02  # weight of a new squared innovation in the sensor-noise estimate
 AVOID_SIGMAS = 2.0  # and anti-collision's speed cap keeps this many noise spreads more
 BC_HOLD_TICKS = 5  # a neighbour's last broadcast stands in for a missing one this long
+DET_HOLD_TICKS = 5  # Kalman target filter: a target's lost detection predicted this long
 ROBOT_SEED_KEY = 1  # spawn_key prefix of the robots' random streams
 LEADER_ID = 0  # robot 0 starts as the leader (world.lockstep.LEADER_ID)
 BEHAVIOURS = ("formation", "flocking")
@@ -80,6 +81,11 @@ ESCAPE_FACING_RAD = 0.3  # (turning on the spot until facing it this closely)
 STILL_FILTER = 0.05  # robust: the slot-error filter's weight while the swarm stands still
 SETTLE_TOL_M = 0.02  # robust, at a still slot: an offset beyond this (or SETTLE_SIGMAS
 SETTLE_SIGMAS = 3.0  # spreads of the measured error) for SETTLE_TICKS is driven out
+KALMAN_SETTLE_SIGMAS = 4.5  # with the Kalman target filter: a settle swings the slot of
+# every robot behind (the metric judges a slot by its target's heading) and the filtered
+# error is small anyway, so only larger offsets are worth it (5 cm + 10 % loss, the
+# development seeds 101-110: N = 11 9/10 and N = 21 10/10 converged, against 8/10 and 9/10
+# at 3 spreads, which held the V closer where it converged: 0.031 against 0.041 m at N = 21)
 SETTLE_TICKS = 20
 SETTLE_DONE = 0.5  # ... until within this share of the tolerance
 SETTLE_MPS = 0.1  # at this speed at most
@@ -245,6 +251,9 @@ class Robot:
         self.bearings: dict[int, tuple[int, float, float]] = {}  # kalman: absolute bearings
         self.tf = TargetFilter(cfg.dt_s)  # kalman: my target's position and speed
         self.tf_tick = -1  # last tick the target filter was updated
+        self.det_held = 0  # ticks in a row my target's detection was predicted (dropouts)
+        self.odo = (0.0, 0.0)  # kalman: my own moves integrated (compass axes)
+        self.last_pos: dict[int, tuple[int, float, float]] = {}  # kalman: id -> (tick, x, y)
         self.tick = -1
         self.settling = False  # robust: driving out an offset at a still slot (_settle)
         self.stall_ticks = 0  # robust: ticks held by anti-collision while wanting to move
@@ -325,6 +334,8 @@ class Robot:
         if self.cfg.behaviour == "formation":
             self._count_wings(seen)
         near = [(s.range_m, s.bearing_rad) for s in seen]
+        if self.cfg.kalman:
+            near += self._held_neighbours(seen, heading)
         # noisy sensing (filter on): the speed cap keeps AVOID_SIGMAS noise spreads more
         extra = AVOID_SIGMAS * math.sqrt(self.noise_var) if self.cfg.filtering else 0.0
         if self.cfg.robust or self.cfg.kalman:
@@ -583,7 +594,9 @@ class Robot:
         if lh is None:
             self.target, self.target_dist = None, math.inf
             return self._untracked(None, heading, seen)
-        tgt = formation.select_target(self.id, self.side, heading, lh, seen, self.target,
+        held = self._held_target(seen, heading) if self.cfg.kalman else None
+        tgt = formation.select_target(self.id, self.side, heading, lh,
+                                      seen if held is None else [*seen, held], self.target,
                                       "claims" not in self.cfg.ignore)
         new = (None if tgt is None else tgt.id) != self.target
         self.target = None if tgt is None else tgt.id
@@ -600,7 +613,9 @@ class Robot:
         th_t = float(tgt.bc["heading"])  # type: ignore[index]
         r_m, b_rad = tgt.range_m, tgt.bearing_rad
         if self.cfg.kalman:
-            r_m, b_rad = self._filter_target(tgt.range_m, tgt.bearing_rad, heading, th_t, new)
+            r_m, b_rad = (tgt.range_m, tgt.bearing_rad) if tgt is held else \
+                self._filter_target(tgt.range_m, tgt.bearing_rad, heading, th_t, new)
+            self.det_held = self.det_held + 1 if tgt is held else 0
         if self.cfg.robust and self.route_over() and self.leader_heading is not None:
             # the swarm stands still: every slot is laid out along the leader's heading (the
             # paper: the target's), so a target turning on the spot to settle (below) does
@@ -672,7 +687,8 @@ class Robot:
         # the tolerance is of the raw measurement's spread (the innovations'), not the
         # filtered one: a robot cannot face a slot 1-2 cm off through 2 cm of noise (it
         # spun on the spot, N = 11, 2 cm)
-        tol = max(SETTLE_TOL_M, SETTLE_SIGMAS * math.sqrt(self.noise_var))
+        sigmas = KALMAN_SETTLE_SIGMAS if self.cfg.kalman else SETTLE_SIGMAS
+        tol = max(SETTLE_TOL_M, sigmas * math.sqrt(self.noise_var))
         dist = math.hypot(e[0], e[1])
         off = abs(e[1]) > tol or e[0] < -tol
         if not self.settling:
@@ -733,6 +749,50 @@ class Robot:
         dx, dy = e[0] - px, e[1] - py
         self.noise_var += NOISE_EMA * (0.5 * (dx * dx + dy * dy) - self.noise_var)
         return (px + a * dx, py + a * dy, e[2])
+
+    def _held_neighbours(self, seen: list[Seen], heading: float) -> list[tuple[float, float]]:
+        """Kalman mode: anti-collision keeps clear of a neighbour whose detection dropped
+        out, where it was last sensed (up to DET_HOLD_TICKS ago; my own moves since taken
+        out), as (range, bearing): a robot does not drive into one it missed for a tick."""
+        if self.last_heading is not None:
+            c, s = math.cos(self.last_heading), math.sin(self.last_heading)
+            v = self.pid.v_prev * self.cfg.dt_s
+            self.odo = (self.odo[0] + v * c, self.odo[1] + v * s)
+        ox, oy = self.odo
+        for n in seen:
+            a = heading + n.bearing_rad
+            self.last_pos[n.id] = (self.tick, ox + n.range_m * math.cos(a),
+                                   oy + n.range_m * math.sin(a))
+        here = {n.id for n in seen}
+        out = []
+        for j, (t, x, y) in list(self.last_pos.items()):
+            if j in here:
+                continue
+            if self.tick - t > DET_HOLD_TICKS:
+                del self.last_pos[j]
+                continue
+            dx, dy = x - ox, y - oy
+            out.append((math.hypot(dx, dy), wrap_scalar(math.atan2(dy, dx) - heading)))
+        return out
+
+    def _held_target(self, seen: list[Seen], heading: float) -> Seen | None:
+        """Kalman mode: my target's detection is missing this tick (a dropout; it was
+        there last tick, its broadcast still heard or held): where the filter predicts it,
+        for at most DET_HOLD_TICKS in a row, so one lost detection does not make me drop
+        my target and pick another (detection dropouts churned targets thousands of times
+        per run). None: nothing to hold."""
+        if (self.target is None or self.tf_tick != self.tick - 1 or not self.tf.ready
+                or self.det_held >= DET_HOLD_TICKS or self.last_heading is None
+                or any(s.id == self.target for s in seen)):
+            return None
+        heard = self.bc_heard.get(self.target)
+        if heard is None or self.tick - heard[0] > BC_HOLD_TICKS:
+            return None
+        bc = heard[1]
+        self.tf.own_move(self.pid.v_prev, self.last_heading)
+        self.tf_tick = self.tick
+        r, b = self.tf.predict(heading, float(bc["heading"]))
+        return Seen(self.target, r, b, bc)
 
     def _filter_target(self, range_m: float, bearing_rad: float, heading: float,
                        target_heading: float, new: bool) -> tuple[float, float]:

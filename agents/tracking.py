@@ -70,6 +70,19 @@ class TargetFilter:
     def speed(self) -> float:
         return 0.0 if self.x is None else float(self.x[2])
 
+    def predict(self, heading: float, target_heading: float) -> tuple[float, float]:
+        """No detection this tick (a dropout): the target moved on along `target_heading`
+        at the speed estimated; its (range, bearing) from my compass `heading`."""
+        assert self.x is not None and self.p is not None
+        dt = self.dt_s
+        ch, sh = math.cos(target_heading), math.sin(target_heading)
+        f = np.array([[1.0, 0.0, ch * dt], [0.0, 1.0, sh * dt], [0.0, 0.0, 1.0]])
+        q = np.diag([POS_NOISE_M ** 2, POS_NOISE_M ** 2, (SPEED_ACC_MPS2 * dt) ** 2])
+        self.x = f @ self.x
+        self.p = f @ self.p @ f.T + q
+        dx, dy = float(self.x[0]) - self.ox, float(self.x[1]) - self.oy
+        return math.hypot(dx, dy), wrap_scalar(math.atan2(dy, dx) - heading)
+
     def update(self, range_m: float, bearing_rad: float, heading: float, target_heading: float,
                range_sd: float, bearing_sd: float) -> tuple[float, float]:
         """Predict the target over one step along `target_heading` (its heading over that

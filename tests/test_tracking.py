@@ -104,3 +104,35 @@ def test_each_mode_has_its_filter_and_a_bad_one_is_one_line() -> None:
     d["control"]["target_filter"] = "median"
     with pytest.raises(SpecError, match="control.target_filter"):
         RunSpec.from_dict(d)
+
+
+def test_a_dropped_detection_is_predicted_not_lost() -> None:
+    """Kalman mode: my target's detection missing for a tick (its broadcast still heard),
+    the robot keeps its target where the filter predicts it; after DET_HOLD_TICKS misses
+    in a row it lets go. Anti-collision keeps clear of a neighbour missed for a tick."""
+    from agents.config import robot_config
+    from agents.formation import Seen
+    from agents.robot import DET_HOLD_TICKS, Robot
+    from model.spec import spec_for
+
+    r = Robot(1, robot_config(spec_for(3, 10, 1, mode="robust")), 1, leader=False)
+    bc = {"heading": 0.0}
+    r.target, r.last_heading = 7, 0.0
+    r.bc_heard[7] = (0, bc)
+    r.tick = 0
+    r._filter_target(1.0, 0.3, 0.0, 0.0, True)
+    r._held_neighbours([Seen(7, 1.0, 0.3, bc), Seen(8, 0.6, -1.0, None)], 0.0)
+    for k in range(1, DET_HOLD_TICKS + 2):
+        r.tick = k
+        held = r._held_target([], 0.0)
+        if k <= DET_HOLD_TICKS:
+            assert held is not None and held.id == 7
+            assert (held.range_m, held.bearing_rad) == pytest.approx((1.0, 0.3), abs=0.02)
+            r.det_held += 1
+        else:
+            assert held is None  # held long enough: the target is let go
+    r2 = Robot(1, robot_config(spec_for(3, 10, 1, mode="robust")), 1, leader=False)
+    r2.tick = 0
+    r2._held_neighbours([Seen(8, 0.6, -1.0, None)], 0.0)
+    r2.tick = 1
+    assert r2._held_neighbours([], 0.0) == [pytest.approx((0.6, -1.0))]
