@@ -73,15 +73,8 @@ class TargetFilter:
     def predict(self, heading: float, target_heading: float) -> tuple[float, float]:
         """No detection this tick (a dropout): the target moved on along `target_heading`
         at the speed estimated; its (range, bearing) from my compass `heading`."""
-        assert self.x is not None and self.p is not None
-        dt = self.dt_s
-        ch, sh = math.cos(target_heading), math.sin(target_heading)
-        f = np.array([[1.0, 0.0, ch * dt], [0.0, 1.0, sh * dt], [0.0, 0.0, 1.0]])
-        q = np.diag([POS_NOISE_M ** 2, POS_NOISE_M ** 2, (SPEED_ACC_MPS2 * dt) ** 2])
-        self.x = f @ self.x
-        self.p = f @ self.p @ f.T + q
-        dx, dy = float(self.x[0]) - self.ox, float(self.x[1]) - self.oy
-        return math.hypot(dx, dy), wrap_scalar(math.atan2(dy, dx) - heading)
+        self.x, self.p = self._propagated(target_heading, SPEED_ACC_MPS2)
+        return self._seen_from(heading)
 
     def update(self, range_m: float, bearing_rad: float, heading: float, target_heading: float,
                range_sd: float, bearing_sd: float) -> tuple[float, float]:
@@ -99,13 +92,8 @@ class TargetFilter:
         if self.x is None or self.p is None:
             self._start(zx, zy, r)
         else:
-            dt = self.dt_s
-            ch, sh = math.cos(target_heading), math.sin(target_heading)
-            f = np.array([[1.0, 0.0, ch * dt], [0.0, 1.0, sh * dt], [0.0, 0.0, 1.0]])
             acc = SPEED_ACC_MPS2 * (MANEUVER_GAIN if self.nis > MANEUVER_NIS else 1.0)
-            q = np.diag([POS_NOISE_M ** 2, POS_NOISE_M ** 2, (acc * dt) ** 2])
-            x = f @ self.x
-            p = f @ self.p @ f.T + q
+            x, p = self._propagated(target_heading, acc)
             innov = np.array([zx - x[0], zy - x[1]])
             sm = p[:2, :2] + r
             sinv = np.linalg.inv(sm)
@@ -119,6 +107,20 @@ class TargetFilter:
                 self.x = x + k @ innov
                 self.p = (np.eye(3) - k @ np.eye(2, 3)) @ p
                 self.p = 0.5 * (self.p + self.p.T)
+        return self._seen_from(heading)
+
+    def _propagated(self, target_heading: float, acc: float) -> tuple[np.ndarray, np.ndarray]:
+        """State and covariance one step on: the target along `target_heading` at its
+        estimated speed, which may change by `acc` (m/s^2) meanwhile."""
+        assert self.x is not None and self.p is not None
+        dt = self.dt_s
+        ch, sh = math.cos(target_heading), math.sin(target_heading)
+        f = np.array([[1.0, 0.0, ch * dt], [0.0, 1.0, sh * dt], [0.0, 0.0, 1.0]])
+        q = np.diag([POS_NOISE_M ** 2, POS_NOISE_M ** 2, (acc * dt) ** 2])
+        return f @ self.x, f @ self.p @ f.T + q
+
+    def _seen_from(self, heading: float) -> tuple[float, float]:
+        """The filtered target as (range, bearing) from me, at my compass `heading`."""
         assert self.x is not None
         dx, dy = float(self.x[0]) - self.ox, float(self.x[1]) - self.oy
         return math.hypot(dx, dy), wrap_scalar(math.atan2(dy, dx) - heading)

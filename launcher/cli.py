@@ -855,7 +855,8 @@ def _robustness(args: argparse.Namespace) -> int:
            f"'{','.join(ctls)}' --sizes {','.join(map(str, sizes))} --runs {runs}"
            + (f" --steps {args.steps}" if args.steps else ""))
     partial = out / rb.PARTIAL  # rows saved as they end: a stopped experiment resumes
-    again = sum(1 for r in plan if rb.run_key(r) in rb.done_rows(partial))
+    saved = rb.done_rows(partial)
+    again = sum(1 for r in plan if rb.run_key(r) in saved)
     if again:
         print(f"resuming: {again} of {len(plan)} runs already done ({partial})")
     progress = None if args.quiet else Progress(len(plan), "robustness")
